@@ -1,0 +1,18 @@
+"""`antleg bench`: (being built)."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "bench (not available yet)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """No options yet."""
+
+
+def run(args: argparse.Namespace) -> int:
+    """Not available yet."""
+    from app.cli import UsageError
+
+    raise UsageError("bench is not available yet")

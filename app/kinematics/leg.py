@@ -1,0 +1,566 @@
+"""The four-input parallel leg: forward and inverse kinematics, Jacobian, force and margins.
+
+Two nested spherical five-bars centred at the hip A1 set the femur direction `d1` (SFB-F,
+channels 1, 2) and the crank direction `d2` (SFB-C, channels 4, 3); a spatial parallelogram
+puts the foot at `p = L1·d1 − L2·d2`. The virtual serial chain
+
+    R = Rot(e_y, θ1)·Rot(a2, θ2)·Rot(d1⁰, θ3),   d1 = R·d1⁰,   d2 = R·Rot(e_y, −(θ4 + ψ0))·d1⁰
+
+names the four DoF: hip pitch θ1, abduction θ2, leg-plane roll θ3 (redundant), knee θ4.
+Everything here is SI (metres, radians) and vectorised over any leading batch shape. The
+rotations are written out in the orthonormal basis (d1⁰, e_y, a2) rather than as matrix
+products: it is the same mathematics at a fraction of numpy's per-call cost.
+
+Example:
+    >>> leg = Leg()
+    >>> st = leg.fk(np.radians([10, -10, 10, -10]))
+    >>> np.round(st.foot * 1e3, 4).tolist(), np.round(np.degrees(st.virtual), 4).tolist()
+    ([16.9286, 14.4011, -40.8692], [0.0, 16.7396, 6.8034, 2.0042])
+    >>> sol = leg.ik(np.array([10.0, 5.0, -40.0]) * 1e-3, 0.0)
+    >>> np.round(np.degrees(sol.inputs), 4).tolist(), bool(sol.reachable)
+    ([1.6999, -8.0023, 21.5529, 17.9032], True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from app.kinematics import sfb
+from app.legfile import LegFile, load_leg
+
+__all__ = ["IKPoint", "IKSolution", "Leg", "LegState", "Margins", "Reason"]
+
+Array = npt.NDArray[np.float64]
+_TAU = 2.0 * np.pi
+_LEG_SINGULAR_SIN = 1e-9
+"""sin ψ below this counts as femur ∥ crank: the leg plane, and θ3, are undefined."""
+DEFAULT_FORCE_N = 0.5
+"""Downward foot force the neutral pose gives when the leg file sets no torque (the paper's peak)."""
+
+
+class Reason(enum.IntEnum):
+    """Why a target is (not) reachable; `reason` arrays hold these codes."""
+
+    OK = 0
+    NOT_FINITE = 1
+    OUT_OF_REACH = 2
+    NOT_AT_THIS_THETA3 = 3
+    LEG_SINGULAR = 4
+    SFB_F_SINGULAR = 5
+    SFB_C_SINGULAR = 6
+    STROKE_1 = 7
+    STROKE_2 = 8
+    STROKE_3 = 9
+    STROKE_4 = 10
+
+    @property
+    def message(self) -> str:
+        """A short human-readable sentence."""
+        if self >= Reason.STROKE_1:
+            return f"channel {self - Reason.STROKE_1 + 1} beyond its stroke limit"
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    Reason.OK: "reachable",
+    Reason.NOT_FINITE: "target is not a finite number",
+    Reason.OUT_OF_REACH: "out of reach (distance from the hip outside |L1-L2|..L1+L2)",
+    Reason.NOT_AT_THIS_THETA3: "out of reach at this theta3 (lateral offset too large)",
+    Reason.LEG_SINGULAR: "leg singular (femur parallel to crank: theta3 undefined)",
+    Reason.SFB_F_SINGULAR: "femur five-bar singular (|elevation| >= 60 deg)",
+    Reason.SFB_C_SINGULAR: "crank five-bar singular (|elevation| >= 60 deg)",
+}
+
+
+def _messages(codes: npt.NDArray[np.uint8]) -> str | list:
+    if codes.ndim == 0:
+        return Reason(int(codes)).message
+    return [_messages(c) for c in codes]
+
+
+@dataclasses.dataclass(frozen=True)
+class LegState:
+    """Result of forward kinematics (metres, radians; batch shape `…`)."""
+
+    foot: Array
+    """(…, 3) foot point C1 in the body frame."""
+    theta3: Array
+    """(…,) roll of the leg plane about the femur."""
+    virtual: Array
+    """(…, 4) the virtual chain θ1 (hip pitch), θ2 (abduction), θ3 (roll), θ4 (knee)."""
+    d1: Array
+    """(…, 3) unit femur direction A1→B1."""
+    d2: Array
+    """(…, 3) unit crank direction A1→B2."""
+
+
+@dataclasses.dataclass(frozen=True)
+class IKSolution:
+    """Result of inverse kinematics (batch shape `…`)."""
+
+    inputs: Array
+    """(…, 4) input-shaft angles, channels 1..4 (rad); NaN where a step is undefined."""
+    reachable: npt.NDArray[np.bool_]
+    """(…,) every step defined, both five-bars regular and every input within its stroke."""
+    reason: npt.NDArray[np.uint8]
+    """(…,) a `Reason` code per target."""
+    virtual: Array
+    """(…, 4) θ1..θ4 (rad)."""
+
+    def messages(self) -> str | list:
+        """The reason(s) as text: a str for one target, nested lists for a batch."""
+        return _messages(self.reason)
+
+
+@dataclasses.dataclass(frozen=True)
+class IKPoint:
+    """Inverse kinematics of one target (`Leg.ik_one`): plain floats, no arrays."""
+
+    inputs: tuple[float, float, float, float]
+    reachable: bool
+    reason: Reason
+    virtual: tuple[float, float, float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class Margins:
+    """Distances to the limits (rad); negative means violated."""
+
+    stroke: Array
+    """(…, 4) stroke limit minus |input| per channel."""
+    sfb: Array
+    """(…, 2) 60° minus |elevation| for SFB-F and SFB-C."""
+    leg: Array
+    """(…,) angle between femur and crank to the nearer of 0 and 180° (the paper's singularity)."""
+
+
+class Leg:
+    """One leg, built from a leg file (the built-in default when none is given).
+
+    Attributes are SI: `femur`, `tibia`, `crank` (m), `phi0`, `psi0` (rad), `stroke` (4,) rad,
+    `torque` (4,) N·m; `frame_f`, `frame_c` hold each five-bar's frame as rows (x_s, y_s, z_s).
+    """
+
+    def __init__(self, spec: LegFile | None = None) -> None:
+        self.spec = load_leg() if spec is None else spec
+        g = self.spec.geometry
+        self.femur = g.femur_mm * 1e-3
+        self.tibia = g.tibia_mm * 1e-3
+        self.crank = g.crank_mm * 1e-3
+        self.phi0 = math.radians(g.femur_neutral_deg)
+        self.psi0 = math.radians(g.knee_neutral_deg)
+        self.stroke = np.radians(self.spec.limits.strokes_deg())
+        self._c0, self._s0 = math.cos(self.phi0), math.sin(self.phi0)
+        self._cp0, self._sp0 = math.cos(self.psi0), math.sin(self.psi0)
+        # d2⁰ = Rot(e_y, −ψ0)·d1⁰ lies at the xz-angle φ0 + ψ0.
+        self._c1, self._s1 = math.cos(self.phi0 + self.psi0), math.sin(self.phi0 + self.psi0)
+        self.frame_f = np.array([[self._c0, 0.0, self._s0], [self._s0, 0.0, -self._c0], [0.0, 1.0, 0.0]])
+        self.frame_c = np.array([[self._c1, 0.0, self._s1], [self._s1, 0.0, -self._c1], [0.0, 1.0, 0.0]])
+        cal = self.spec.channel.all()
+        self._pulse_gain = np.array(
+            [c.direction * c.us_per_servo_deg * c.gear_ratio * 180.0 / math.pi for c in cal]
+        )
+        self._pulse_centre = np.array([c.centre_pulse_us + c.trim_us for c in cal])
+        self.pulse_min_us = np.array([c.min_pulse_us for c in cal])
+        self.pulse_max_us = np.array([c.max_pulse_us for c in cal])
+        torques = self.spec.limits.torques_nm()
+        if torques is None:
+            # Scale so that the neutral pose pushes DEFAULT_FORCE_N straight down.
+            jt = self.jacobian(np.zeros(4)).T @ np.array([0.0, 0.0, -1.0])
+            self.torque = np.full(4, DEFAULT_FORCE_N * float(np.max(np.abs(jt))))
+        else:
+            self.torque = np.array(torques, dtype=float)
+        self._stroke_t = tuple(float(s) for s in self.stroke)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Leg:
+        """A leg from a leg file (raises `LegFileError` with one clear line)."""
+        return cls(load_leg(path))
+
+    @property
+    def d1_neutral(self) -> Array:
+        """d1⁰, the femur direction at zero inputs."""
+        return self.frame_f[0].copy()
+
+    @property
+    def d2_neutral(self) -> Array:
+        """d2⁰, the crank direction at zero inputs."""
+        return self.frame_c[0].copy()
+
+    # ------------------------------------------------------------------ forward kinematics
+    def fk(self, inputs: npt.ArrayLike) -> LegState:
+        """Forward kinematics of input angles (…, 4) rad.
+
+        Example:
+            >>> st = Leg().fk(np.zeros(4))
+            >>> np.round(st.foot * 1e3, 4).tolist(), float(st.theta3)
+            ([17.6777, 0.0, -42.6777], 0.0)
+        """
+        q = np.asarray(inputs, dtype=float)
+        if q.shape[-1:] != (4,):
+            raise ValueError(f"inputs must have shape (..., 4), got {q.shape}")
+        q1, q2, q3, q4 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+        # SFB-F: azimuth σ = θ1, elevation atan(z) = θ2 (in its own frame).
+        sig_f = 0.5 * (q1 + q2)
+        z_f = sfb.SQRT3 * np.sin(0.5 * (q1 - q2))
+        n_f = np.sqrt(1.0 + z_f * z_f)
+        sig_c = 0.5 * (q4 + q3)
+        z_c = sfb.SQRT3 * np.sin(0.5 * (q4 - q3))
+        n_c = np.sqrt(1.0 + z_c * z_c)
+        d1 = self._to_world(np.cos(sig_f) / n_f, np.sin(sig_f) / n_f, z_f / n_f, self._c0, self._s0)
+        d2 = self._to_world(np.cos(sig_c) / n_c, np.sin(sig_c) / n_c, z_c / n_c, self._c1, self._s1)
+        foot = self.femur * d1 - self.tibia * d2
+        # Undo Rot(e_y, θ1)·Rot(a2, θ2) on d2: the rest is Rot(d1⁰, θ3)·Rot(e_y, −ψ)·d1⁰.
+        lam = sig_c - self.psi0 - sig_f
+        ce, se = 1.0 / n_c, z_c / n_c
+        x, y, z = np.cos(lam) * ce, np.sin(lam) * ce, se
+        c2, s2 = 1.0 / n_f, z_f / n_f
+        alpha = x * c2 + z * s2  # along d1⁰
+        beta = -x * s2 + z * c2  # along e_y
+        gamma = -y  # along a2
+        psi = np.arctan2(np.hypot(beta, gamma), alpha)
+        theta3 = np.arctan2(-beta, gamma)
+        virtual = np.stack([sig_f, np.arctan(z_f), theta3, psi - self.psi0], axis=-1)
+        return LegState(foot=foot, theta3=theta3, virtual=virtual, d1=d1, d2=d2)
+
+    @staticmethod
+    def _to_world(x: Array, y: Array, z: Array, c: float, s: float) -> Array:
+        # SFB frame rows: x_s = (c, 0, s), y_s = e_y × x_s = (s, 0, −c), z_s = e_y.
+        return np.stack([x * c + y * s, z, x * s - y * c], axis=-1)
+
+    # ------------------------------------------------------------------ inverse kinematics
+    def ik(
+        self,
+        foot: npt.ArrayLike,
+        theta3: npt.ArrayLike = 0.0,
+        *,
+        near: npt.ArrayLike | None = None,
+    ) -> IKSolution:
+        """Closed-form inverse kinematics: foot (…, 3) m and θ3 (…,) rad → inputs (…, 4) rad.
+
+        Args:
+            foot: target foot points in the body frame.
+            theta3: leg-plane roll; broadcasts against the foot's batch shape.
+            near: previous inputs (…, 4). Of the two abduction branches, the one nearest
+                these inputs is returned, so a dragged target never flips branch. Without it
+                the branch with the smaller |θ2| (≤ 90°) is taken.
+        """
+        p = np.asarray(foot, dtype=float)
+        if p.shape[-1:] != (3,):
+            raise ValueError(f"foot must have shape (..., 3), got {p.shape}")
+        th3 = np.asarray(theta3, dtype=float)
+        if near is None:
+            return self._ik(p, th3, branch=None)
+        near_q = np.asarray(near, dtype=float)
+        a = self._ik(p, th3, branch=1.0)
+        b = self._ik(p, th3, branch=-1.0)
+        # NaN distances (undefined steps) must lose against any defined branch.
+        da = np.nan_to_num(np.max(np.abs(a.inputs - near_q), axis=-1), nan=np.inf)
+        db = np.nan_to_num(np.max(np.abs(b.inputs - near_q), axis=-1), nan=np.inf)
+        take_b = (db < da) & (b.reachable | ~a.reachable)
+        pick = lambda x, y, extra=0: np.where(take_b[(...,) + (None,) * extra], y, x)  # noqa: E731
+        return IKSolution(
+            inputs=pick(a.inputs, b.inputs, 1),
+            reachable=pick(a.reachable, b.reachable),
+            reason=pick(a.reason, b.reason).astype(np.uint8),
+            virtual=pick(a.virtual, b.virtual, 1),
+        )
+
+    def _ik(self, p: Array, th3: Array, *, branch: float | None) -> IKSolution:
+        L1, L2 = self.femur, self.tibia
+        px, py, pz = p[..., 0], p[..., 1], p[..., 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # 1. knee angle ψ from the law of cosines.
+            cpsi = (L1 * L1 + L2 * L2 - (px * px + py * py + pz * pz)) / (2.0 * L1 * L2)
+            reach = np.abs(cpsi) <= 1.0
+            spsi = np.sqrt(1.0 - cpsi * cpsi)
+            # 2. q3 = Rot(d1⁰, θ3)·(L1·d1⁰ − L2·Rot(e_y, −ψ)·d1⁰) in the basis (d1⁰, e_y, a2).
+            c3, s3 = np.cos(th3), np.sin(th3)
+            u = L1 - L2 * cpsi
+            v = L2 * spsi * s3
+            w = -L2 * spsi * c3
+            # 3. θ2 = asin(p_y/ρ) − atan2(v, u), kept as its cosine and sine.
+            rho = np.sqrt(u * u + v * v)
+            sa = py / rho
+            lateral = np.abs(sa) <= 1.0
+            ca = np.sqrt(1.0 - sa * sa)
+            cb, sb = u / rho, v / rho
+            if branch is None:
+                ca = np.where(cb < 0.0, -ca, ca)  # the branch with the larger cos θ2
+            else:
+                ca = branch * ca
+            s2 = sa * cb - ca * sb
+            c2 = ca * cb + sa * sb
+            # 4. m = Rot(a2, θ2)·q3; θ1 turns m about e_y onto p.
+            mu = u * c2 - v * s2
+            mx = mu * self._c0 - w * self._s0
+            mz = mu * self._s0 + w * self._c0
+            theta1 = np.arctan2(px * mz - pz * mx, px * mx + pz * mz)
+            # 5. Each five-bar's IK. d1 = Rot(e_y, θ1)·(c2·d1⁰ + s2·e_y).
+            # c2 < 0: d1 points back past the input axis, its azimuth is θ1 + π.
+            az_f = np.where(c2 < 0.0, theta1 - np.copysign(np.pi, theta1), theta1)
+            q1, q2, ok_f = sfb.inputs(az_f, s2)
+            # d2 before Rot(e_y, θ1), in SFB-F coordinates (x = d1⁰, y = −a2, z = e_y).
+            alpha, beta, gamma = cpsi, -spsi * s3, spsi * c3
+            x = alpha * c2 - beta * s2
+            y = -gamma
+            z = alpha * s2 + beta * c2
+            # SFB-C's frame is SFB-F's turned by ψ0 about the input axis.
+            xc = x * self._cp0 - y * self._sp0
+            yc = x * self._sp0 + y * self._cp0
+            az_c = _wrap(theta1 + np.arctan2(yc, xc))
+            q4, q3, ok_c = sfb.inputs(az_c, z)
+            inputs = np.stack(np.broadcast_arrays(q1, q2, q3, q4), axis=-1)
+            virtual = np.stack(
+                np.broadcast_arrays(theta1, np.arctan2(s2, c2), th3, np.arccos(cpsi) - self.psi0),
+                axis=-1,
+            )
+        # An infinite or NaN coordinate makes cpsi non-finite too.
+        finite = np.isfinite(cpsi) & np.isfinite(th3)
+        out_stroke = np.abs(inputs) > self.stroke
+        failures = (
+            ~finite,
+            ~reach,
+            ~lateral,
+            spsi < _LEG_SINGULAR_SIN,
+            ~ok_f,
+            ~ok_c,
+            *np.moveaxis(out_stroke, -1, 0),
+        )
+        # The first failing step names the reason (Reason's order is the order of the steps),
+        # so apply them last to first.
+        reason = np.zeros(inputs.shape[:-1], dtype=np.uint8)
+        for code in range(len(failures), 0, -1):
+            reason[np.broadcast_to(failures[code - 1], reason.shape)] = code
+        return IKSolution(inputs=inputs, reachable=reason == 0, reason=reason, virtual=virtual)
+
+    def ik_one(
+        self,
+        foot: tuple[float, float, float] | npt.ArrayLike,
+        theta3: float = 0.0,
+        *,
+        near: tuple[float, float, float, float] | npt.ArrayLike | None = None,
+    ) -> IKPoint:
+        """`ik` for one target in plain Python floats: the GUI calls it on every drag event.
+
+        It follows the same formulas as `ik` step for step and gives the same answer.
+
+        Example:
+            >>> pt = Leg().ik_one((0.010, 0.005, -0.040), math.radians(15))
+            >>> [round(math.degrees(q), 4) for q in pt.inputs], pt.reason.name
+            ([-2.7814, -0.8961, 27.5473, 11.9723], 'OK')
+        """
+        px, py, pz = (float(c) for c in foot)
+        th3 = float(theta3)
+        if near is None:
+            return self._ik_one(px, py, pz, th3, None)
+        nq = [float(c) for c in near]
+        a = self._ik_one(px, py, pz, th3, 1.0)
+        b = self._ik_one(px, py, pz, th3, -1.0)
+        da = max(abs(x - y) for x, y in zip(a.inputs, nq, strict=True))
+        db = max(abs(x - y) for x, y in zip(b.inputs, nq, strict=True))
+        da = math.inf if math.isnan(da) else da
+        db = math.inf if math.isnan(db) else db
+        return b if db < da and (b.reachable or not a.reachable) else a
+
+    def _ik_one(self, px: float, py: float, pz: float, th3: float, branch: float | None) -> IKPoint:
+        nan4 = (math.nan,) * 4
+        if not all(map(math.isfinite, (px, py, pz, th3))):
+            return IKPoint(nan4, False, Reason.NOT_FINITE, nan4)
+        L1, L2 = self.femur, self.tibia
+        cpsi = (L1 * L1 + L2 * L2 - (px * px + py * py + pz * pz)) / (2.0 * L1 * L2)
+        if abs(cpsi) > 1.0:
+            return IKPoint(nan4, False, Reason.OUT_OF_REACH, nan4)
+        spsi = math.sqrt(1.0 - cpsi * cpsi)
+        c3, s3 = math.cos(th3), math.sin(th3)
+        u = L1 - L2 * cpsi
+        v = L2 * spsi * s3
+        w = -L2 * spsi * c3
+        rho = math.sqrt(u * u + v * v)
+        sa = py / rho
+        if abs(sa) > 1.0:
+            return IKPoint(nan4, False, Reason.NOT_AT_THIS_THETA3, nan4)
+        ca = math.sqrt(1.0 - sa * sa)
+        cb, sb = u / rho, v / rho
+        if branch is None:
+            ca = -ca if cb < 0.0 else ca
+        else:
+            ca = branch * ca
+        s2 = sa * cb - ca * sb
+        c2 = ca * cb + sa * sb
+        mu = u * c2 - v * s2
+        mx = mu * self._c0 - w * self._s0
+        mz = mu * self._s0 + w * self._c0
+        theta1 = math.atan2(px * mz - pz * mx, px * mx + pz * mz)
+        az_f = _wrap_one(theta1 + math.pi) if c2 < 0.0 else theta1
+        beta, gamma = -spsi * s3, spsi * c3
+        x = cpsi * c2 - beta * s2
+        y = -gamma
+        z = cpsi * s2 + beta * c2
+        xc = x * self._cp0 - y * self._sp0
+        yc = x * self._sp0 + y * self._cp0
+        az_c = _wrap_one(theta1 + math.atan2(yc, xc))
+        virtual = (theta1, math.atan2(s2, c2), th3, math.acos(cpsi) - self.psi0)
+        ok_f, half_f = _sfb_half(s2)
+        ok_c, half_c = _sfb_half(z)
+        q = (az_f + half_f, az_f - half_f, az_c - half_c, az_c + half_c)
+        if spsi < _LEG_SINGULAR_SIN:
+            reason = Reason.LEG_SINGULAR
+        elif not ok_f:
+            reason = Reason.SFB_F_SINGULAR
+        elif not ok_c:
+            reason = Reason.SFB_C_SINGULAR
+        else:
+            reason = Reason.OK
+            for i, (qi, lim) in enumerate(zip(q, self._stroke_t, strict=True)):
+                if abs(qi) > lim:
+                    reason = Reason(Reason.STROKE_1 + i)
+                    break
+        return IKPoint(q, reason is Reason.OK, reason, virtual)
+
+    def ik_toward(
+        self,
+        start_foot: npt.ArrayLike,
+        target_foot: npt.ArrayLike,
+        theta3: float = 0.0,
+        *,
+        near: npt.ArrayLike,
+        max_step: float = math.radians(5.0),
+        iterations: int = 30,
+    ) -> tuple[float, IKPoint]:
+        """The farthest reachable point on the segment start → target, tracking one branch.
+
+        `start_foot` must be reachable (its inputs `near`). A point counts only if it is
+        reachable and its inputs lie within `max_step` of the start's, so the answer never
+        jumps branch or through a singularity. Bisection on the fraction of the segment.
+
+        Returns:
+            `(fraction, point)`: 1.0 and the target's solution when the whole segment is fine.
+        """
+        s = np.asarray(start_foot, dtype=float)
+        t = np.asarray(target_foot, dtype=float)
+        nq = tuple(float(c) for c in np.asarray(near, dtype=float))
+
+        def ok(f: float) -> IKPoint | None:
+            pt = self.ik_one(s + f * (t - s), theta3, near=nq)
+            if not pt.reachable:
+                return None
+            if max(abs(a - b) for a, b in zip(pt.inputs, nq, strict=True)) > max_step:
+                return None
+            return pt
+
+        full = ok(1.0)
+        if full is not None:
+            return 1.0, full
+        lo, hi = 0.0, 1.0
+        best = ok(0.0)
+        if best is None:
+            return 0.0, self.ik_one(s, theta3, near=nq)
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            pt = ok(mid)
+            if pt is None:
+                hi = mid
+            else:
+                lo, best = mid, pt
+        return lo, best
+
+    # ------------------------------------------------------------------ differential
+    def jacobian(self, inputs: npt.ArrayLike) -> Array:
+        """The exact foot Jacobian ∂p/∂q (…, 3, 4) in m/rad.
+
+        Example:
+            >>> np.round(Leg().jacobian(np.zeros(4)) * 1e3, 3)[2].tolist()  # ∂p_z/∂q
+            [-6.25, -6.25, 0.0, 0.0]
+        """
+        q = np.asarray(inputs, dtype=float)
+        da1, db1 = sfb.direction_derivatives(q[..., 0], q[..., 1])
+        da2, db2 = sfb.direction_derivatives(q[..., 3], q[..., 2])
+        cols = [
+            self.femur * da1 @ self.frame_f,
+            self.femur * db1 @ self.frame_f,
+            -self.tibia * db2 @ self.frame_c,
+            -self.tibia * da2 @ self.frame_c,
+        ]
+        return np.stack(cols, axis=-1)
+
+    def force_capability(self, inputs: npt.ArrayLike, direction: npt.ArrayLike = (0.0, 0.0, -1.0)) -> Array:
+        """The largest foot force (N) along `direction` with every |τ_i| ≤ torque_i.
+
+        Static duality τ = Jᵀf: f_max(u) = min_i torque_i / |(Jᵀu)_i|.
+
+        Example:
+            >>> round(float(Leg().force_capability(np.zeros(4))), 6)
+            0.5
+        """
+        u = np.asarray(direction, dtype=float)
+        u = u / np.linalg.norm(u)
+        jt_u = np.einsum("...ij,i->...j", self.jacobian(inputs), u)
+        with np.errstate(divide="ignore"):
+            return np.min(self.torque / np.abs(jt_u), axis=-1)
+
+    def margins(self, inputs: npt.ArrayLike) -> Margins:
+        """Distances to the stroke limits and the two singularities.
+
+        Example:
+            >>> m = Leg().margins(np.zeros(4))
+            >>> np.round(np.degrees(m.stroke), 1).tolist(), np.round(np.degrees(m.sfb), 1).tolist()
+            ([34.0, 34.0, 34.0, 34.0], [60.0, 60.0])
+        """
+        q = np.asarray(inputs, dtype=float)
+        el_f = sfb.elevation(q[..., 0], q[..., 1])
+        el_c = sfb.elevation(q[..., 3], q[..., 2])
+        psi = self.fk(q).virtual[..., 3] + self.psi0
+        return Margins(
+            stroke=self.stroke - np.abs(q),
+            sfb=sfb.SINGULAR_ELEVATION - np.abs(np.stack([el_f, el_c], axis=-1)),
+            leg=np.minimum(psi, np.pi - psi),
+        )
+
+    def in_stroke(self, inputs: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """True where every input lies within its stroke limit."""
+        return np.all(np.abs(np.asarray(inputs, dtype=float)) <= self.stroke, axis=-1)
+
+    # ------------------------------------------------------------------ servo calibration
+    def pulses_us(self, inputs: npt.ArrayLike) -> Array:
+        """Servo pulse widths (…, 4) µs for input angles (…, 4) rad, clamped to the calibration.
+
+        Example:
+            >>> Leg().pulses_us(np.radians([0, 10, -10, 90])).round(1).tolist()
+            [1500.0, 1611.1, 1388.9, 1900.0]
+        """
+        raw = self._pulse_centre + self._pulse_gain * np.asarray(inputs, dtype=float)
+        return np.clip(raw, self.pulse_min_us, self.pulse_max_us)
+
+    def inputs_from_pulses_us(self, pulses_us: npt.ArrayLike) -> Array:
+        """The input angles (rad) that `pulses_us` maps onto these pulses (inside the clamp)."""
+        return (np.asarray(pulses_us, dtype=float) - self._pulse_centre) / self._pulse_gain
+
+    @property
+    def stroke_pulse_range_us(self) -> tuple[Array, Array]:
+        """The pulses at −stroke and +stroke per channel, clamped (low, high) µs."""
+        ends = np.stack([self.pulses_us(-self.stroke), self.pulses_us(self.stroke)])
+        return ends.min(axis=0), ends.max(axis=0)
+
+
+def _wrap(a: Array) -> Array:
+    # a lies in (−2π, 2π] here: two comparisons are far cheaper than a floating modulo.
+    return a - _TAU * (a > np.pi) + _TAU * (a <= -np.pi)
+
+
+def _wrap_one(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _sfb_half(s: float) -> tuple[bool, float]:
+    """Half the input difference, asin(tan(el)/√3), from sin(el); False when singular."""
+    c2 = 1.0 - s * s
+    if not 3.0 * c2 > s * s:
+        return False, math.nan
+    return True, math.asin(s / (sfb.SQRT3 * math.sqrt(c2)))

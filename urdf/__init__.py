@@ -1,0 +1,1 @@
+"""The generated URDF, shipped in the wheel as package data (`antleg urdf` writes it)."""
