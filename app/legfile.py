@@ -230,10 +230,10 @@ def load_leg(path: str | Path | None = None) -> LegFile:
 
 
 def _readable(message: str) -> str:
-    """msgspec says "... - at `$.geometry.femur_mm`"; people read "geometry.femur_mm: ..."."""
+    """msgspec says "... - at `$.geometry.femur_mm`"; people read "[geometry.femur_mm] ..."."""
+    message = message.replace("Object contains unknown field", "unknown key")
     text, sep, where = message.rpartition(" - at ")
     if not sep:
         return message
     where = where.strip("`").removeprefix("$").lstrip(".")
-    text = text.replace("Object contains unknown field", "unknown key")
     return f"[{where}] {text}" if where else text

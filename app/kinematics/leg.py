@@ -40,6 +40,10 @@ Array = npt.NDArray[np.float64]
 _TAU = 2.0 * np.pi
 _LEG_SINGULAR_SIN = 1e-9
 """sin ψ below this counts as femur ∥ crank: the leg plane, and θ3, are undefined."""
+_STROKE_TOL = 1e-9
+"""Slack (rad) on the stroke test, so that a pose exactly at its limit survives the round trip."""
+_CHUNK = 16384
+"""Batch size per pass of the vectorised formulas; its temporaries stay in the CPU cache."""
 DEFAULT_FORCE_N = 0.5
 """Downward foot force the neutral pose gives when the leg file sets no torque (the paper's peak)."""
 
@@ -176,7 +180,7 @@ class Leg:
             self.torque = np.full(4, DEFAULT_FORCE_N * float(np.max(np.abs(jt))))
         else:
             self.torque = np.array(torques, dtype=float)
-        self._stroke_t = tuple(float(s) for s in self.stroke)
+        self._stroke_t = tuple(float(s) + _STROKE_TOL for s in self.stroke)
 
     @classmethod
     def from_file(cls, path: str | Path) -> Leg:
@@ -255,9 +259,33 @@ class Leg:
         if p.shape[-1:] != (3,):
             raise ValueError(f"foot must have shape (..., 3), got {p.shape}")
         th3 = np.asarray(theta3, dtype=float)
-        if near is None:
+        near_q = None if near is None else np.asarray(near, dtype=float)
+        shape = np.broadcast_shapes(p.shape[:-1], th3.shape, () if near_q is None else near_q.shape[:-1])
+        n = math.prod(shape)
+        if n <= _CHUNK:
+            return self._ik_near(p, th3, near_q)
+        # Long batches go through in cache-sized chunks: numpy then reuses its temporaries
+        # instead of faulting in fresh pages for each of the ~80 intermediate arrays.
+        flat_p = np.broadcast_to(p, (*shape, 3)).reshape(n, 3)
+        flat_t = np.broadcast_to(th3, shape).reshape(n)
+        flat_n = None if near_q is None else np.broadcast_to(near_q, (*shape, 4)).reshape(n, 4)
+        inputs = np.empty((n, 4))
+        virtual = np.empty((n, 4))
+        reason = np.empty(n, dtype=np.uint8)
+        for lo in range(0, n, _CHUNK):
+            hi = min(lo + _CHUNK, n)
+            part = self._ik_near(flat_p[lo:hi], flat_t[lo:hi], None if flat_n is None else flat_n[lo:hi])
+            inputs[lo:hi], virtual[lo:hi], reason[lo:hi] = part.inputs, part.virtual, part.reason
+        return IKSolution(
+            inputs=inputs.reshape(*shape, 4),
+            reachable=(reason == 0).reshape(shape),
+            reason=reason.reshape(shape),
+            virtual=virtual.reshape(*shape, 4),
+        )
+
+    def _ik_near(self, p: Array, th3: Array, near_q: Array | None) -> IKSolution:
+        if near_q is None:
             return self._ik(p, th3, branch=None)
-        near_q = np.asarray(near, dtype=float)
         a = self._ik(p, th3, branch=1.0)
         b = self._ik(p, th3, branch=-1.0)
         # NaN distances (undefined steps) must lose against any defined branch.
@@ -323,7 +351,7 @@ class Leg:
             )
         # An infinite or NaN coordinate makes cpsi non-finite too.
         finite = np.isfinite(cpsi) & np.isfinite(th3)
-        out_stroke = np.abs(inputs) > self.stroke
+        out_stroke = np.abs(inputs) > self.stroke + _STROKE_TOL
         failures = (
             ~finite,
             ~reach,
@@ -523,9 +551,33 @@ class Leg:
             leg=np.minimum(psi, np.pi - psi),
         )
 
+    def pose_reason(self, inputs: npt.ArrayLike) -> npt.NDArray[np.uint8]:
+        """A `Reason` code (…,) for a pose given by its inputs: the first channel beyond its
+        stroke, else a singularity, else OK — the same verdict `ik` gives for that pose's foot.
+
+        Example:
+            >>> Reason(int(Leg().pose_reason(np.radians([0, 40, 0, 0])))).name
+            'STROKE_2'
+        """
+        q = np.asarray(inputs, dtype=float)
+        m = self.margins(q)
+        reason = np.zeros(q.shape[:-1], dtype=np.uint8)
+        checks = (
+            ~np.all(np.isfinite(q), axis=-1),
+            m.leg < _LEG_SINGULAR_SIN,
+            m.sfb[..., 0] <= 0.0,
+            m.sfb[..., 1] <= 0.0,
+            *np.moveaxis(m.stroke < -_STROKE_TOL, -1, 0),
+        )
+        codes = (Reason.NOT_FINITE, Reason.LEG_SINGULAR, Reason.SFB_F_SINGULAR, Reason.SFB_C_SINGULAR,
+                 Reason.STROKE_1, Reason.STROKE_2, Reason.STROKE_3, Reason.STROKE_4)
+        for check, code in reversed(list(zip(checks, codes, strict=True))):
+            reason[check] = code
+        return reason
+
     def in_stroke(self, inputs: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """True where every input lies within its stroke limit."""
-        return np.all(np.abs(np.asarray(inputs, dtype=float)) <= self.stroke, axis=-1)
+        return np.all(np.abs(np.asarray(inputs, dtype=float)) <= self.stroke + _STROKE_TOL, axis=-1)
 
     # ------------------------------------------------------------------ servo calibration
     def pulses_us(self, inputs: npt.ArrayLike) -> Array:
