@@ -459,45 +459,59 @@ class Leg:
         theta3: float = 0.0,
         *,
         near: npt.ArrayLike,
-        max_step: float = math.radians(5.0),
-        iterations: int = 30,
+        max_step: float = math.radians(10.0),
+        samples: int = 33,
+        iterations: int = 40,
     ) -> tuple[float, IKPoint]:
-        """The farthest reachable point on the segment start → target, tracking one branch.
+        """The farthest point along the segment start → target that the leg reaches without a jump.
 
-        `start_foot` must be reachable (its inputs `near`). A point counts only if it is
-        reachable and its inputs lie within `max_step` of the start's, so the answer never
-        jumps branch or through a singularity. Bisection on the fraction of the segment.
+        The segment is sampled (`samples` points, one vectorised IK); the first sample that is
+        unreachable, or whose inputs differ from the previous sample's by more than `max_step`
+        (a branch flip or a pass through a singularity), ends the walk, and bisection between
+        it and the last good sample finds the boundary. `near` are the inputs at `start_foot`.
 
         Returns:
-            `(fraction, point)`: 1.0 and the target's solution when the whole segment is fine.
+            `(fraction, point)`: 1.0 and the target's solution when the whole segment is fine;
+            otherwise the fraction of the segment reached and the solution there.
+
+        Example:
+            >>> leg = Leg()
+            >>> start = leg.fk(np.zeros(4)).foot
+            >>> f, pt = leg.ik_toward(start, start + [0.0, 0.0, -0.05], near=np.zeros(4))
+            >>> 0.0 < f < 1.0 and pt.reachable
+            True
         """
         s = np.asarray(start_foot, dtype=float)
-        t = np.asarray(target_foot, dtype=float)
-        nq = tuple(float(c) for c in np.asarray(near, dtype=float))
+        d = np.asarray(target_foot, dtype=float) - s
+        prev = tuple(float(c) for c in np.asarray(near, dtype=float))
+        fractions = np.linspace(0.0, 1.0, samples)
+        sol = self.ik(s + fractions[:, None] * d, theta3, near=np.asarray(prev))
 
-        def ok(f: float) -> IKPoint | None:
-            pt = self.ik_one(s + f * (t - s), theta3, near=nq)
-            if not pt.reachable:
-                return None
-            if max(abs(a - b) for a, b in zip(pt.inputs, nq, strict=True)) > max_step:
-                return None
-            return pt
+        def jump(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+            return max(abs(x - y) for x, y in zip(a, b, strict=True))
 
-        full = ok(1.0)
-        if full is not None:
-            return 1.0, full
-        lo, hi = 0.0, 1.0
-        best = ok(0.0)
-        if best is None:
-            return 0.0, self.ik_one(s, theta3, near=nq)
+        lo, good = 0.0, None
+        for k in range(samples):
+            q = tuple(float(c) for c in sol.inputs[k])
+            if not sol.reachable[k] or jump(q, prev) > max_step:
+                break
+            lo, prev = float(fractions[k]), q
+            good = IKPoint(q, True, Reason.OK, tuple(float(c) for c in sol.virtual[k]))  # type: ignore[arg-type]
+        else:
+            assert good is not None
+            return 1.0, good
+        if good is None:
+            # The start itself fails: report it as it is.
+            return 0.0, self.ik_one(s, theta3, near=prev)
+        hi = float(fractions[k])
         for _ in range(iterations):
             mid = 0.5 * (lo + hi)
-            pt = ok(mid)
-            if pt is None:
-                hi = mid
+            pt = self.ik_one(s + mid * d, theta3, near=prev)
+            if pt.reachable and jump(pt.inputs, prev) <= max_step:
+                lo, good, prev = mid, pt, pt.inputs
             else:
-                lo, best = mid, pt
-        return lo, best
+                hi = mid
+        return lo, good
 
     # ------------------------------------------------------------------ differential
     def jacobian(self, inputs: npt.ArrayLike) -> Array:

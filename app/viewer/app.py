@@ -1,0 +1,93 @@
+"""antleg's browser app: the URDF leg with a draggable foot, servo sliders and live IK.
+
+Features:
+- translation gizmo at the foot; IK on every drag event; the leg stops at the workspace edge
+- one slider per channel (deg) with its pulse (µs); FK moves the leg and the gizmo
+- θ3 slider and policy (manual, hold, maximise force, maximise stroke margin)
+- readouts: foot, θ1..θ4, stroke and singularity margins, force along −z
+- several browsers share one leg; every update is serialised under one lock
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from app.kinematics import Leg
+from app.viewer.controller import LegController, Policy, Pose
+from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
+from app.viewer.panels.readouts import ReadoutPanel
+from app.viewer.scene import MM, LegScene
+
+__all__ = ["LegApp", "ModelSource"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelSource:
+    """The URDF to draw and how its joint names map onto antleg's."""
+
+    urdf_path: Path
+    joint_names: dict[str, str] = dataclasses.field(default_factory=dict)
+
+
+class LegApp:
+    """The whole app on one viser server (which may already be running)."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        leg: Leg,
+        model: ModelSource,
+        *,
+        policy: Policy = "manual",
+    ) -> None:
+        self.server = server
+        self.leg = leg
+        self.controller = LegController(leg, policy=policy)
+        server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        server.gui.set_panel_label(f"antleg · {leg.spec.name}")
+        reach_mm = (leg.femur + leg.tibia) * MM
+        server.initial_camera.position = (2.0 * reach_mm, -2.6 * reach_mm, 0.9 * reach_mm)
+        server.initial_camera.look_at = tuple(np.asarray(self.controller.pose.foot) * MM * 0.5)
+        server.initial_camera.near = 1.0
+        server.initial_camera.far = 50.0 * reach_mm
+
+        self.scene = LegScene(server, leg, model.urdf_path, joint_names=model.joint_names, on_drag=self._on_drag)
+        self.foot = FootPanel(server, self.controller)
+        self.servos = ServoPanel(server, self.controller, leg)
+        self.theta3 = Theta3Panel(server, self.controller)
+        self.readouts = ReadoutPanel(server)
+        self._stop = threading.Event()
+        self.controller.subscribe(self._show)
+
+    def _on_drag(self, phase: str, target_m: np.ndarray) -> None:
+        if phase == "end":
+            pose = self.controller.drag_end()
+            self.scene.drag_ended(pose)
+            return
+        self.controller.drag_to(target_m)
+
+    def _show(self, pose: Pose) -> None:
+        # Under the controller's lock: every client sees the same sequence of poses.
+        with self.server.atomic():
+            self.scene.show(pose)
+            self.foot.show(pose)
+            self.servos.show(pose)
+            self.theta3.show(pose)
+            self.readouts.show(pose)
+
+    def wait(self) -> None:
+        """Serve until interrupted (Ctrl-C) or `stop()`."""
+        try:
+            while not self._stop.wait(0.5):
+                pass
+        finally:
+            self.server.stop()
+
+    def stop(self) -> None:
+        """End `wait()`."""
+        self._stop.set()

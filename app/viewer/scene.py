@@ -1,0 +1,109 @@
+"""The 3-D scene: the URDF leg, ground grid, body frame, foot gizmo, target marker and trail.
+
+The scene is drawn in millimetres (ViserUrdf's `scale=1000`), an edge of the app like the GUI:
+at metre scale a 50 mm leg sits inside the camera's near plane and the grid's cells.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import numpy as np
+import viser
+from viser.extras import ViserUrdf
+
+from app.kinematics import Leg
+from app.viewer.controller import Pose
+
+__all__ = ["MM", "LegScene"]
+
+MM = 1000.0
+"""Scene units per metre."""
+GREEN = (40, 180, 90)
+RED = (220, 50, 50)
+TRAIL = (255, 170, 40)
+
+
+class LegScene:
+    """Draws poses; reports drags of the foot gizmo through `on_drag(phase, target_m)`."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        leg: Leg,
+        urdf_path: Path,
+        *,
+        joint_names: Mapping[str, str] | None = None,
+        on_drag: Callable[[str, np.ndarray], None],
+    ) -> None:
+        self._server = server
+        self._leg = leg
+        self._lock = threading.Lock()
+        self._dragging = False
+        scene = server.scene
+        scene.set_up_direction("+z")
+        reach_mm = (leg.femur + leg.tibia) * MM
+        scene.add_grid(
+            "/ground",
+            width=4 * reach_mm,
+            height=4 * reach_mm,
+            cell_size=5.0,
+            section_size=25.0,
+            position=(0.0, 0.0, -reach_mm - 2.0),
+        )
+        scene.add_frame("/body", axes_length=0.4 * reach_mm, axes_radius=0.01 * reach_mm, origin_radius=0.02 * reach_mm)
+        self._urdf = ViserUrdf(server, urdf_path, scale=MM, root_node_name="/body/leg")
+        names = self._urdf.get_actuated_joint_names()
+        mapping = dict(joint_names or {})
+        # Our joint name for each joint of the displayed URDF, in its actuated order.
+        inverse = {theirs: ours for ours, theirs in mapping.items()}
+        self._our_names = [inverse.get(n, n) for n in names]
+        self._marker = scene.add_icosphere("/target", radius=0.035 * reach_mm, color=GREEN, subdivisions=3)
+        self._trail = scene.add_spline_catmull_rom(
+            "/trail", points=np.zeros((2, 3)), line_width=2.0, color=TRAIL, visible=False
+        )
+        self._gizmo = scene.add_transform_controls(
+            "/foot_gizmo", scale=0.45 * reach_mm, disable_rotations=True, line_width=3.0, depth_test=False
+        )
+
+        @self._gizmo.on_update
+        def _(event: viser.TransformControlsEvent) -> None:
+            if event.client is None:
+                return
+            with self._lock:
+                self._dragging = event.phase != "end"
+            on_drag(event.phase, np.asarray(event.target.position, dtype=float) / MM)
+
+    @property
+    def gizmo(self) -> viser.TransformControlsHandle:
+        """The foot gizmo (browser tests and benchmarks drive it)."""
+        return self._gizmo
+
+    def joint_vector(self, inputs: tuple[float, float, float, float]) -> np.ndarray:
+        """The displayed URDF's actuated joint values for these inputs (closed form)."""
+        values = self._leg.joint_positions(np.asarray(inputs))
+        return np.array([values.get(name, 0.0) for name in self._our_names])
+
+    def show(self, pose: Pose) -> None:
+        """Draw `pose` (called by the controller under its lock)."""
+        cfg = self.joint_vector(pose.inputs)
+        with self._server.atomic():
+            self._urdf.update_cfg(cfg)
+            self._marker.position = tuple(c * MM for c in pose.target)
+            self._marker.color = GREEN if pose.target_reachable else RED
+            with self._lock:
+                dragging = self._dragging
+            # While the user holds the gizmo it is theirs; otherwise it sits on the foot.
+            if not dragging:
+                self._gizmo.position = tuple(c * MM for c in pose.foot)
+            if len(pose.trail) >= 2:
+                self._trail.points = np.asarray(pose.trail) * MM
+                self._trail.visible = True
+            else:
+                self._trail.visible = False
+
+    def drag_ended(self, pose: Pose) -> None:
+        """Put the gizmo back on the foot (the red marker keeps showing the refused target)."""
+        self._gizmo.position = tuple(c * MM for c in pose.foot)
