@@ -1,18 +1,25 @@
-"""`antleg ports`: (being built)."""
+"""`antleg ports`: list serial ports with their descriptions."""
 
 from __future__ import annotations
 
 import argparse
 
-HELP = "ports (not available yet)"
+HELP = "list serial ports (ptys are not listed: a path or pyserial URL can always be typed)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """No options yet."""
+    """No options."""
 
 
 def run(args: argparse.Namespace) -> int:
-    """Not available yet."""
-    from app.cli import UsageError
+    """Print `device  description` per port, then the hint about ptys and URLs."""
+    from app.hardware.ports import TYPED_PORT_HINT, list_ports
 
-    raise UsageError("ports is not available yet")
+    ports = list_ports()
+    if not ports:
+        print("no serial ports found")
+    width = max((len(d) for d, _ in ports), default=0)
+    for device, description in ports:
+        print(f"{device:<{width}}  {description}")
+    print(f"note: {TYPED_PORT_HINT}")
+    return 0

@@ -1,18 +1,71 @@
-"""`antleg simboard`: (being built)."""
+"""`antleg simboard`: a simulated servo board on a pty, to try the bridge without hardware."""
 
 from __future__ import annotations
 
 import argparse
 
-HELP = "simboard (not available yet)"
+HELP = "run a simulated servo board on a pty (prints the path to connect to)"
+
+PROTOCOL_CHOICES = ("native", "maestro", "ssc32")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """No options yet."""
+    """`--protocol`, `--link`, `--baud`."""
+    parser.add_argument("--protocol", choices=PROTOCOL_CHOICES, default="native", help="protocol the board speaks")
+    parser.add_argument(
+        "--link", metavar="PATH", default=None, help="also make a symlink at PATH to the pty (a stable name)"
+    )
+    parser.add_argument(
+        "--baud", type=int, default=None, metavar="N", help="pace reads like a UART at N baud (default: no pacing)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    """Not available yet."""
-    from app.cli import UsageError
+    """Start the board, print its path, then print its state whenever it changes, until Ctrl-C."""
+    import signal
+    import time
 
-    raise UsageError("simboard is not available yet")
+    from app.cli import UsageError
+    from app.hardware import HardwareError
+    from app.hardware.simboard import SimBoard
+    from app.legfile import load_leg
+
+    spec = load_leg(args.leg)
+    if args.baud is not None and args.baud <= 0:
+        raise UsageError(f"--baud must be > 0, got {args.baud}")
+    try:
+        board = SimBoard(
+            args.protocol,
+            channels=[c.controller_channel for c in spec.channel.all()],
+            baud=args.baud,
+            link=args.link,
+        )
+        path = board.start()
+    except (HardwareError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    print(path, flush=True)
+    print(
+        f"simulated {args.protocol} board on {path}; connect with: "
+        f"antleg serve --serial {path} --protocol {args.protocol}   (Ctrl-C stops)",
+        flush=True,
+    )
+    def _terminate(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)  # `kill` stops it as cleanly as Ctrl-C
+    last = ""
+    try:
+        while True:
+            s = board.snapshot()
+            pulses = " ".join(f"{p:.0f}" if p else "off" for p in s.applied_us)
+            text = f"{s.state:<8} pulses µs [{pulses}]  crc errors {s.crc_errors}  clamps {s.clamp_hits}"
+            if s.protocol == "native":
+                text += f"  watchdog trips {s.watchdog_trips}"
+            if text != last:
+                print(text, flush=True)
+                last = text
+            time.sleep(0.25)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        board.stop()

@@ -1,18 +1,44 @@
-"""`antleg urdf`: (being built)."""
+"""`antleg urdf`: write the leg's URDF and meshes from a leg file.
+
+`antleg urdf --out .` in a checkout regenerates the committed `urdf/antleg.urdf` and `assets/`.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-HELP = "urdf (not available yet)"
+HELP = "write the leg's URDF and meshes (urdf/antleg.urdf, assets/*.stl) under a folder"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """No options yet."""
+    """`--out DIR`: the folder that gets `urdf/` and `assets/`."""
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        required=True,
+        type=Path,
+        help="folder to write urdf/antleg.urdf and assets/*.stl into (created if missing)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    """Not available yet."""
+    """Generate the model of `--leg` (default: the built-in leg) into `--out`."""
     from app.cli import UsageError
+    from app.kinematics import Leg
+    from app.legfile import load_leg
+    from app.model import write_model
 
-    raise UsageError("urdf is not available yet")
+    out: Path = args.out
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    leg = Leg(load_leg(args.leg))
+    try:
+        files = write_model(leg, out)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write {exc.filename or out}: {exc.strerror or exc}") from None
+    print(
+        f"{files.urdf} and {len(files.meshes)} meshes in {files.meshes[0].parent} "
+        f"({files.total_bytes / 1024:.0f} KiB) from {leg.spec.name!r}"
+    )
+    return 0

@@ -1,1 +1,17 @@
-"""hardware"""
+"""The hardware bridge: stream the leg's servo pulses to a control board over a serial link.
+
+- `drivers`: the native protocol (PROTOCOL.md), Pololu Maestro compact and SSC-32 ASCII behind
+  one interface; the byte codecs live in `native`, `maestro` and `ssc32` and do no I/O.
+- `bridge`: a background sender at a fixed rate with a latest-wins mailbox, clamping, slew
+  limiting, ARM and a latching E-STOP, reconnection and telemetry.
+- `simboard`: a simulated board on a pty, so the bridge can be tried without hardware.
+- `ports`: serial port listing and opening; `calibration`: trim and direction back to the leg file.
+"""
+
+from __future__ import annotations
+
+__all__ = ["HardwareError"]
+
+
+class HardwareError(Exception):
+    """A hardware problem told in one line (bad port path, busy port, unknown protocol, ...)."""

@@ -614,6 +614,21 @@ class Leg:
         ends = np.stack([self.pulses_us(-self.stroke), self.pulses_us(self.stroke)])
         return ends.min(axis=0), ends.max(axis=0)
 
+    # ------------------------------------------------------------------ URDF joints
+    def joint_positions(self, inputs: npt.ArrayLike) -> dict[str, float]:
+        """Every non-fixed joint of the generated URDF for inputs (4,) rad, in closed form.
+
+        Plain floats for one pose, arrays for a batch (…, 4); see `app.kinematics.joints`.
+
+        Example:
+            >>> q = Leg().joint_positions(np.radians([10, 10, -10, -10]))
+            >>> round(math.degrees(q["knee"]), 4), round(math.degrees(q["coupler_pivot"]), 4)
+            (20.0, -20.0)
+        """
+        from app.kinematics import joints
+
+        return joints.joint_positions(self, inputs)
+
 
 def _wrap(a: Array) -> Array:
     # a lies in (−2π, 2π] here: two comparisons are far cheaper than a floating modulo.

@@ -10,28 +10,19 @@ Features:
 
 from __future__ import annotations
 
-import dataclasses
 import threading
-from pathlib import Path
 
 import numpy as np
 import viser
 
 from app.kinematics import Leg
+from app.model import ModelFiles
 from app.viewer.controller import LegController, Policy, Pose
 from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
 from app.viewer.panels.readouts import ReadoutPanel
 from app.viewer.scene import MM, LegScene
 
-__all__ = ["LegApp", "ModelSource"]
-
-
-@dataclasses.dataclass(frozen=True)
-class ModelSource:
-    """The URDF to draw and how its joint names map onto antleg's."""
-
-    urdf_path: Path
-    joint_names: dict[str, str] = dataclasses.field(default_factory=dict)
+__all__ = ["LegApp"]
 
 
 class LegApp:
@@ -41,7 +32,7 @@ class LegApp:
         self,
         server: viser.ViserServer,
         leg: Leg,
-        model: ModelSource,
+        model: ModelFiles,
         *,
         policy: Policy = "manual",
     ) -> None:
@@ -51,12 +42,14 @@ class LegApp:
         server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         server.gui.set_panel_label(f"antleg · {leg.spec.name}")
         reach_mm = (leg.femur + leg.tibia) * MM
-        server.initial_camera.position = (2.0 * reach_mm, -2.6 * reach_mm, 0.9 * reach_mm)
-        server.initial_camera.look_at = tuple(np.asarray(self.controller.pose.foot) * MM * 0.5)
+        # Three-quarter view from the front left, on the middle of the leg.
+        centre = np.asarray(self.controller.pose.foot) * MM * 0.5
+        server.initial_camera.look_at = tuple(centre)
+        server.initial_camera.position = tuple(centre + np.array([1.0, -1.25, 0.45]) * reach_mm)
         server.initial_camera.near = 1.0
         server.initial_camera.far = 50.0 * reach_mm
 
-        self.scene = LegScene(server, leg, model.urdf_path, joint_names=model.joint_names, on_drag=self._on_drag)
+        self.scene = LegScene(server, leg, model.urdf, joint_names=model.joints, on_drag=self._on_drag)
         self.foot = FootPanel(server, self.controller)
         self.servos = ServoPanel(server, self.controller, leg)
         self.theta3 = Theta3Panel(server, self.controller)

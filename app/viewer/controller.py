@@ -115,6 +115,10 @@ class LegController:
             target = _vec3(target_m)
             current = self._pose
             theta3 = self._theta3_for(target)
+            # The usual drag event is a small step inside the workspace: one scalar solve.
+            pt = self.leg.ik_one(target, theta3, near=current.inputs)
+            if pt.reachable and _jump(pt.inputs, current.inputs) <= _SMALL_STEP:
+                return self._publish(pt.inputs, source=source, target=target, reason="")
             frac, pt = self.leg.ik_toward(current.foot, target, theta3, near=current.inputs)
             if frac == 1.0:
                 return self._publish(pt.inputs, source=source, target=target, reason="")
@@ -233,6 +237,14 @@ class LegController:
             reason=reason,
             trail=tuple(self._trail),
         )
+
+
+_SMALL_STEP = math.radians(2.0)
+"""An input change this small between two drag events cannot hide a branch flip or a singularity."""
+
+
+def _jump(a: Vec4, b: Vec4) -> float:
+    return max(abs(x - y) for x, y in zip(a, b, strict=True))
 
 
 def _vec3(v: object) -> Vec3:

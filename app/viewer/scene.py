@@ -6,12 +6,14 @@ at metre scale a 50 mm leg sits inside the camera's near plane and the grid's ce
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
 import viser
+import viser.transforms as tf
 from viser.extras import ViserUrdf
 
 from app.kinematics import Leg
@@ -56,10 +58,13 @@ class LegScene:
         scene.add_frame("/body", axes_length=0.4 * reach_mm, axes_radius=0.01 * reach_mm, origin_radius=0.02 * reach_mm)
         self._urdf = ViserUrdf(server, urdf_path, scale=MM, root_node_name="/body/leg")
         names = self._urdf.get_actuated_joint_names()
+        self._urdf.update_cfg(np.zeros(len(names)))  # joint frames start at identity
+        self._movers = _revolute_frames(self._urdf)
         mapping = dict(joint_names or {})
         # Our joint name for each joint of the displayed URDF, in its actuated order.
         inverse = {theirs: ours for ours, theirs in mapping.items()}
         self._our_names = [inverse.get(n, n) for n in names]
+        self._mover_names = [inverse.get(name, name) for name, *_ in self._movers or ()]
         self._marker = scene.add_icosphere("/target", radius=0.035 * reach_mm, color=GREEN, subdivisions=3)
         self._trail = scene.add_spline_catmull_rom(
             "/trail", points=np.zeros((2, 3)), line_width=2.0, color=TRAIL, visible=False
@@ -86,11 +91,21 @@ class LegScene:
         values = self._leg.joint_positions(np.asarray(inputs))
         return np.array([values.get(name, 0.0) for name in self._our_names])
 
+    def _pose_joints(self, inputs: tuple[float, float, float, float]) -> None:
+        if self._movers is None:
+            self._urdf.update_cfg(self.joint_vector(inputs))
+            return
+        # A revolute joint only turns its frame about a fixed axis: one quaternion product
+        # per joint instead of yourdfpy's whole forward kinematics and a matrix → quaternion.
+        values = self._leg.joint_positions(np.asarray(inputs))
+        for (_, frame, q0, axis), ours in zip(self._movers, self._mover_names, strict=True):
+            half = 0.5 * values.get(ours, 0.0)
+            frame.wxyz = _qmul(q0, (math.cos(half), *(math.sin(half) * axis)))
+
     def show(self, pose: Pose) -> None:
         """Draw `pose` (called by the controller under its lock)."""
-        cfg = self.joint_vector(pose.inputs)
         with self._server.atomic():
-            self._urdf.update_cfg(cfg)
+            self._pose_joints(pose.inputs)
             self._marker.position = tuple(c * MM for c in pose.target)
             self._marker.color = GREEN if pose.target_reachable else RED
             with self._lock:
@@ -107,3 +122,41 @@ class LegScene:
     def drag_ended(self, pose: Pose) -> None:
         """Put the gizmo back on the foot (the red marker keeps showing the refused target)."""
         self._gizmo.position = tuple(c * MM for c in pose.foot)
+
+
+Mover = tuple[str, viser.SceneNodeHandle, tuple[float, float, float, float], np.ndarray]
+
+
+def _revolute_frames(urdf: ViserUrdf) -> list[Mover] | None:
+    """(joint name, frame, origin quaternion, unit axis) per revolute joint, or None when the
+    model has joints of other kinds (a user's URDF): then ViserUrdf.update_cfg does the work."""
+    import yourdfpy
+
+    # ViserUrdf keeps one frame per joint in joint-map order; viser 1.1 names them as below.
+    joints = getattr(urdf, "_joint_map_values", None)
+    frames = getattr(urdf, "_joint_frames", None)
+    if joints is None or frames is None or len(joints) != len(frames):
+        return None
+    movers: list[Mover] = []
+    for joint, frame in zip(joints, frames, strict=True):
+        assert isinstance(joint, yourdfpy.Joint)
+        if joint.type == "fixed":
+            continue
+        if joint.type not in ("revolute", "continuous"):
+            return None
+        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin)
+        q0 = tuple(float(c) for c in tf.SO3.from_matrix(origin[:3, :3]).wxyz)
+        axis = np.asarray(joint.axis, dtype=float)
+        movers.append((joint.name, frame, q0, axis / np.linalg.norm(axis)))  # type: ignore[arg-type]
+    return movers
+
+
+def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import math
 
 import numpy as np
@@ -24,7 +25,7 @@ class FootPanel:
     def __init__(self, server: viser.ViserServer, controller: LegController) -> None:
         gui = server.gui
         with gui.add_folder("Foot target"):
-            self.status = gui.add_markdown("")
+            self.status = gui.add_html("")
             foot_mm = np.asarray(controller.pose.foot) * 1e3
             self.xyz = [
                 gui.add_number(f"{axis} (mm)", float(round(v, 3)), step=0.1, hint=f"foot {axis} in the body frame")
@@ -48,10 +49,15 @@ class FootPanel:
         """Push a pose to the widgets."""
         for box, v in zip(self.xyz, pose.target, strict=True):
             box.value = round(v * 1e3, 3)
-        if pose.target_reachable:
-            self.status.content = "🟢 **reachable**"
-        else:
-            self.status.content = f"🔴 **out of reach:** {pose.reason}"
+        self.status.content = status_html(pose)
+
+
+def status_html(pose: Pose) -> str:
+    """A coloured status line: green when the target is reached, red with the reason if not."""
+    if pose.target_reachable:
+        return '<div style="color:#1f8a4c;font-weight:600">● target reachable</div>'
+    reason = html.escape(pose.reason)
+    return f'<div style="color:#c62828;font-weight:600">● out of reach: {reason}</div>'
 
 
 class ServoPanel:
@@ -77,7 +83,7 @@ class ServoPanel:
 
     @staticmethod
     def _label(i: int, pulse_us: float) -> str:
-        return f"ch{i + 1} (deg) · {pulse_us:.0f} µs"
+        return f"ch{i + 1} (°) {pulse_us:.0f} µs"
 
     def show(self, pose: Pose) -> None:
         """Push a pose to the widgets."""

@@ -1,0 +1,350 @@
+"""Protocol drivers behind one interface: they turn bridge intents into bytes and replies into events.
+
+A driver does no I/O and keeps no clock: the bridge writes what `targets()`, `off()`, `ping()`
+... return and feeds whatever it reads to `feed()`. Every request that the board answers carries
+a `token`; the reply with the same token gives the round-trip time.
+
+Example:
+    >>> limits = ChannelLimits.uniform(controller=(0, 1, 2, 3))
+    >>> driver = make_driver("maestro", limits, rate_hz=50.0)
+    >>> driver.targets((6000, 6000, 6000, 6000)).data.hex(" ")
+    '9f 04 00 70 2e 70 2e 70 2e 70 2e a1'
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+from typing import ClassVar
+
+from app.hardware import maestro, native, ssc32
+
+__all__ = [
+    "PROTOCOLS",
+    "ChannelLimits",
+    "Driver",
+    "MaestroDriver",
+    "NativeDriver",
+    "Outgoing",
+    "Reply",
+    "Ssc32Driver",
+    "make_driver",
+]
+
+Quad = tuple[int, int, int, int]
+
+
+@dataclasses.dataclass(frozen=True)
+class ChannelLimits:
+    """What the drivers need of the calibration, per app channel 1..4, in quarter-µs."""
+
+    controller: Quad
+    """Controller channel number of app channels 1..4."""
+    min_q: Quad
+    max_q: Quad
+    home_q: Quad
+    slew_q: int = 0
+    """Largest change per 20 ms, quarter-µs; 0 = unlimited."""
+    hold_ms: int = 250
+    relax_ms: int = 2000
+    failsafe: native.Failsafe = native.Failsafe.OFF
+
+    @classmethod
+    def uniform(cls, *, controller: Quad = (0, 1, 2, 3), min_q: int = 4400, max_q: int = 7600) -> ChannelLimits:
+        """Equal limits on all four channels, home in the middle (for examples and tests)."""
+        home = (min_q + max_q) // 2
+        return cls(controller, (min_q,) * 4, (max_q,) * 4, (home,) * 4)  # type: ignore[arg-type]
+
+
+@dataclasses.dataclass(frozen=True)
+class Outgoing:
+    """Bytes to write; `token` (if any) names the reply that answers them."""
+
+    data: bytes
+    token: int | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Reply:
+    """Something the board said; `token` matches the `Outgoing` it answers, if any."""
+
+    token: int | None = None
+    telemetry: native.Telemetry | None = None
+    ack: native.Ack | None = None
+    info: native.Info | None = None
+    error_bits: int | None = None
+    """Maestro's Get Errors bits."""
+    moving: bool | None = None
+    """SSC-32's answer to `Q`."""
+
+
+class Driver(abc.ABC):
+    """One protocol. Subclasses say what the protocol can guarantee and warn about the rest."""
+
+    name: ClassVar[str]
+    has_checksum: ClassVar[bool]
+    has_watchdog: ClassVar[bool]
+    has_telemetry: ClassVar[bool]
+    """True when the board reports the pulses it applies and its state."""
+    warnings: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, limits: ChannelLimits, *, rate_hz: float) -> None:
+        self.limits = limits
+        self.rate_hz = rate_hz
+
+    @abc.abstractmethod
+    def hello(self) -> list[Outgoing]:
+        """What to send right after the port opens (configuration, identification)."""
+
+    @abc.abstractmethod
+    def targets(self, pulses_q: Quad) -> Outgoing:
+        """New targets, app channels 1..4 in quarter-µs (already clamped by the bridge)."""
+
+    @abc.abstractmethod
+    def off(self) -> Outgoing:
+        """All outputs off: e-stop and disarm."""
+
+    @abc.abstractmethod
+    def arm(self) -> Outgoing | None:
+        """Leave ESTOP/DISARMED, where the board has such a state; None when it has not."""
+
+    @abc.abstractmethod
+    def ping(self) -> Outgoing:
+        """Ask for a reply without moving anything (liveness and round-trip time)."""
+
+    @abc.abstractmethod
+    def feed(self, data: bytes) -> list[Reply]:
+        """Parse bytes read from the board."""
+
+    @property
+    @abc.abstractmethod
+    def decode_errors(self) -> int:
+        """Replies the host could not decode (bad CRC, garbage)."""
+
+
+class NativeDriver(Driver):
+    """The native protocol of PROTOCOL.md: CRC-checked COBS frames, watchdog, latching e-stop."""
+
+    name = "native"
+    has_checksum = True
+    has_watchdog = True
+    has_telemetry = True
+
+    def __init__(self, limits: ChannelLimits, *, rate_hz: float) -> None:
+        super().__init__(limits, rate_hz=rate_hz)
+        bad = [c for c in limits.controller if not 0 <= c <= 3]
+        if bad:
+            raise ValueError(f"the native board has channels 0..3, the leg file maps to {bad}")
+        self._seq = 0
+        self._decoder = native.FrameDecoder()
+
+    def _frame(self, type_: native.MsgType, body: bytes = b"") -> Outgoing:
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFFFF
+        return Outgoing(native.encode_frame(type_, seq, body), token=seq)
+
+    def _board_order(self, values: Quad) -> Quad:
+        slots = [0, 0, 0, 0]
+        for app_index, board_slot in enumerate(self.limits.controller):
+            slots[board_slot] = values[app_index]
+        return (slots[0], slots[1], slots[2], slots[3])
+
+    def app_order(self, values: Quad) -> Quad:
+        """Board channels 1..4 back to app channels 1..4."""
+        c = self.limits.controller
+        return (values[c[0]], values[c[1]], values[c[2]], values[c[3]])
+
+    def config(self) -> native.BoardConfig:
+        """The CONFIG the bridge sends on connect."""
+        lim = self.limits
+        return native.BoardConfig(
+            self._board_order(lim.min_q),
+            self._board_order(lim.max_q),
+            self._board_order(lim.home_q),
+            lim.slew_q,
+            lim.hold_ms,
+            lim.relax_ms,
+            lim.failsafe,
+        )
+
+    def hello(self) -> list[Outgoing]:
+        return [self._frame(native.MsgType.CONFIG, self.config().encode()), self._frame(native.MsgType.GET_INFO)]
+
+    def targets(self, pulses_q: Quad) -> Outgoing:
+        return self._frame(native.MsgType.SET_TARGETS, native.targets_body(self._board_order(pulses_q)))
+
+    def off(self) -> Outgoing:
+        return self._frame(native.MsgType.ESTOP)
+
+    def arm(self) -> Outgoing:
+        return self._frame(native.MsgType.ARM, native.ARM_MAGIC.to_bytes(2, "little"))
+
+    def ping(self) -> Outgoing:
+        return self._frame(native.MsgType.PING)
+
+    def feed(self, data: bytes) -> list[Reply]:
+        out: list[Reply] = []
+        for frame in self._decoder.feed(data):
+            try:
+                if frame.type == native.MsgType.TELEM:
+                    t = native.Telemetry.decode(frame.body)
+                    t = dataclasses.replace(t, applied_q=self.app_order(t.applied_q))
+                    out.append(Reply(t.acked_seq, telemetry=t))
+                elif frame.type == native.MsgType.ACK:
+                    a = native.Ack.decode(frame.body)
+                    out.append(Reply(a.acked_seq, ack=a))
+                elif frame.type == native.MsgType.INFO:
+                    out.append(Reply(None, info=native.Info.decode(frame.body)))
+                else:
+                    self._decoder.errors += 1
+            except ValueError:
+                self._decoder.errors += 1
+        return out
+
+    @property
+    def decode_errors(self) -> int:
+        return self._decoder.errors
+
+
+class _FifoRepliesDriver(Driver):
+    """Protocols whose replies carry no sequence number: the k-th reply answers the k-th query."""
+
+    def __init__(self, limits: ChannelLimits, *, rate_hz: float) -> None:
+        super().__init__(limits, rate_hz=rate_hz)
+        self._queries = 0
+        self._replies = 0
+        self._errors = 0
+
+    def _query(self, data: bytes) -> Outgoing:
+        token = self._queries
+        self._queries += 1
+        return Outgoing(data, token=token)
+
+    def _next_token(self) -> int | None:
+        if self._replies >= self._queries:
+            self._errors += 1  # an answer nobody asked for: noise
+            return None
+        token = self._replies
+        self._replies += 1
+        return token
+
+    @property
+    def decode_errors(self) -> int:
+        return self._errors
+
+
+class MaestroDriver(_FifoRepliesDriver):
+    """Pololu Maestro, compact protocol. Each frame ends with Get Errors, whose reply times the link."""
+
+    name = "maestro"
+    has_checksum = False
+    has_watchdog = False
+    has_telemetry = False
+    warnings = (
+        "maestro: no checksum and no watchdog on this link; the pulse limits and the serial "
+        "timeout live in the Maestro's own settings (Maestro Control Center) and the app cannot "
+        "set them",
+    )
+
+    def __init__(self, limits: ChannelLimits, *, rate_hz: float) -> None:
+        super().__init__(limits, rate_hz=rate_hz)
+        for c in limits.controller:
+            maestro._channel(c)
+        self._buf = bytearray()
+        c = limits.controller
+        self._first = c[0] if list(c) == list(range(c[0], c[0] + 4)) else None
+
+    def _set(self, pulses_q: Quad) -> bytes:
+        if self._first is not None:
+            return maestro.set_multiple_targets(self._first, pulses_q)
+        return b"".join(maestro.set_target(ch, q) for ch, q in zip(self.limits.controller, pulses_q, strict=True))
+
+    def hello(self) -> list[Outgoing]:
+        # Maestro speed is in (0.25 µs)/(10 ms): half of our per-20-ms slew.
+        slew = self.limits.slew_q
+        speed = 0 if slew <= 0 else max(1, slew // 2)
+        speeds = b"".join(maestro.set_speed(ch, min(speed, 0x3FFF)) for ch in self.limits.controller)
+        return [self._query(speeds + maestro.get_errors())]
+
+    def targets(self, pulses_q: Quad) -> Outgoing:
+        return self._query(self._set(pulses_q) + maestro.get_errors())
+
+    def off(self) -> Outgoing:
+        return self._query(self._set((0, 0, 0, 0)) + maestro.get_errors())
+
+    def arm(self) -> None:
+        return None
+
+    def ping(self) -> Outgoing:
+        return self._query(maestro.get_errors())
+
+    def feed(self, data: bytes) -> list[Reply]:
+        self._buf += data
+        out = []
+        while len(self._buf) >= 2:
+            bits = self._buf[0] | (self._buf[1] << 8)
+            del self._buf[:2]
+            out.append(Reply(self._next_token(), error_bits=bits))
+        return out
+
+
+class Ssc32Driver(_FifoRepliesDriver):
+    """Lynxmotion SSC-32 ASCII. Each frame ends with `Q`, whose one-byte reply times the link."""
+
+    name = "ssc32"
+    has_checksum = False
+    has_watchdog = False
+    has_telemetry = False
+    warnings = (
+        "ssc32: no checksum and no watchdog on the board: a corrupted byte can move a servo and a "
+        "lost link leaves the servos at their last pulse",
+    )
+
+    def __init__(self, limits: ChannelLimits, *, rate_hz: float) -> None:
+        super().__init__(limits, rate_hz=rate_hz)
+        for c in limits.controller:
+            ssc32._channel(c)
+        self._time_ms = max(1, round(1000.0 / rate_hz))
+
+    def _us(self, i: int, q: int) -> int:
+        # Whole microseconds on this wire: round, then stay inside the calibrated range.
+        lo = math.ceil(self.limits.min_q[i] / 4)
+        hi = math.floor(self.limits.max_q[i] / 4)
+        return min(max(round(q / 4), lo), hi)
+
+    def hello(self) -> list[Outgoing]:
+        return [self.ping()]
+
+    def targets(self, pulses_q: Quad) -> Outgoing:
+        move = {ch: self._us(i, q) for i, (ch, q) in enumerate(zip(self.limits.controller, pulses_q, strict=True))}
+        return self._query(ssc32.group_move(move, time_ms=self._time_ms) + ssc32.query_movement())
+
+    def off(self) -> Outgoing:
+        return self._query(ssc32.outputs_off(self.limits.controller) + ssc32.query_movement())
+
+    def arm(self) -> None:
+        return None
+
+    def ping(self) -> Outgoing:
+        return self._query(ssc32.query_movement())
+
+    def feed(self, data: bytes) -> list[Reply]:
+        out = []
+        for byte in data:
+            if byte in b".+":
+                out.append(Reply(self._next_token(), moving=byte == ord("+")))
+        return out
+
+
+PROTOCOLS: dict[str, type[Driver]] = {"native": NativeDriver, "maestro": MaestroDriver, "ssc32": Ssc32Driver}
+"""Protocol name (as `--protocol` takes it) → driver class."""
+
+
+def make_driver(protocol: str, limits: ChannelLimits, *, rate_hz: float) -> Driver:
+    """The driver for `protocol`; ValueError names the choices for an unknown one."""
+    try:
+        cls = PROTOCOLS[protocol]
+    except KeyError:
+        raise ValueError(f"unknown protocol {protocol!r} (choose from {', '.join(PROTOCOLS)})") from None
+    return cls(limits, rate_hz=rate_hz)

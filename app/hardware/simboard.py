@@ -1,0 +1,545 @@
+"""A simulated servo board on a pty, so the bridge can be tried (and tested) without hardware.
+
+The board sits on the master end of a pseudo-terminal; the slave end is a path that
+`serial.Serial` opens like a real port. It speaks one of the three protocols and behaves as
+PROTOCOL.md says: the native board boots DISARMED, clamps to its CONFIG limits, slews per 20 ms
+PWM frame, runs the watchdog (HOLD, then the failsafe) and latches E-STOP; the Maestro and
+SSC-32 boards clamp to their own settings and have no watchdog.
+
+Test hooks: `unplug()`/`replug()` close and recreate the pty (a `link` symlink keeps one stable
+path, like /dev/serial/by-id/), `stall()`/`resume()` stop reading until the OS buffer is full,
+`baud` paces reads to a UART's byte time, and `snapshot()`/`wait_for()` inspect the state.
+
+Example:
+    >>> import serial
+    >>> from app.hardware import native
+    >>> with SimBoard("native") as board:
+    ...     with serial.Serial(board.path, timeout=2) as port:
+    ...         _ = port.write(native.encode_frame(native.MsgType.GET_INFO, 0))
+    ...         board.wait_for(lambda s: s.frames.get("GET_INFO", 0) == 1).state
+    'DISARMED'
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import dataclasses
+import os
+import select
+import threading
+import time
+import tty
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from app.hardware import HardwareError, maestro, native, ssc32
+from app.hardware.native import AckStatus, BoardConfig, BoardState, Failsafe, MsgType
+
+__all__ = ["FRAME_S", "SimBoard", "SimState"]
+
+FRAME_S = 0.020
+"""The servo PWM frame: slew and the watchdog advance once per frame."""
+_CHANNELS = {"native": 4, "maestro": 24, "ssc32": 32}
+
+
+@dataclasses.dataclass(frozen=True)
+class SimState:
+    """A snapshot of the simulated board; pulses are in µs for app channels 1..4 (0 = off)."""
+
+    protocol: str
+    state: str
+    applied_us: tuple[float, ...]
+    targets_us: tuple[float, ...]
+    config: BoardConfig | None
+    crc_errors: int
+    clamp_hits: int
+    watchdog_trips: int
+    frames: dict[str, int]
+    """Valid commands received, by name (`SET_TARGETS`, `PING`, ... or `0x84` for Maestro)."""
+    plugged: bool
+    stalled: bool
+
+
+class SimBoard:
+    """A simulated board; `start()` returns the path to open.
+
+    Args:
+        protocol: native, maestro or ssc32.
+        channels: controller channel of app channels 1..4 (for the snapshot's app order).
+        baud: pace reads to this UART byte time (10 bits a byte); None reads as fast as it can.
+        link: keep a symlink at this path pointing to the current pty (stable across replugs).
+        limits_us: the Maestro's / SSC-32's own pulse limits (they take no CONFIG).
+    """
+
+    def __init__(
+        self,
+        protocol: str = "native",
+        *,
+        channels: Sequence[int] = (0, 1, 2, 3),
+        baud: int | None = None,
+        link: str | Path | None = None,
+        limits_us: tuple[float, float] = (500.0, 2500.0),
+        firmware: str = "antleg simboard 1",
+    ) -> None:
+        if protocol not in _CHANNELS:
+            raise HardwareError(f"unknown protocol {protocol!r} (choose from {', '.join(_CHANNELS)})")
+        n = _CHANNELS[protocol]
+        if len(channels) != 4 or not all(0 <= c < n for c in channels):
+            raise HardwareError(f"{protocol} board channels are 0..{n - 1}, got {list(channels)}")
+        self.protocol = protocol
+        self.channels = tuple(channels)
+        self.baud = baud
+        self.link = None if link is None else Path(link)
+        self.firmware = firmware
+        self._n = n
+        self._default_min_q = round(limits_us[0] * 4)
+        self._default_max_q = round(limits_us[1] * 4)
+        self._lock = threading.RLock()
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._pty_path: str | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        self._stalled = False
+        self._filler = 0
+        self.target_log: collections.deque[tuple[float, tuple[int, ...]]] = collections.deque(maxlen=200_000)
+        """(monotonic time, raw quarter-µs targets in app order) of each target command received."""
+        self.received_q: list[tuple[int, ...]] = []
+        """Every target the host sent, raw (before the board's clamp), app order, quarter-µs."""
+        self.frame_log: collections.deque[tuple[float, ...]] = collections.deque(maxlen=100_000)
+        """Applied µs (app order) after each 20 ms PWM frame, oldest first."""
+        self.boot()
+
+    # ------------------------------------------------------------------ lifecycle
+    def boot(self) -> None:
+        """Power-on state: DISARMED, outputs off, default configuration."""
+        with self._lock:
+            n = self._n
+            self.config = BoardConfig() if self.protocol == "native" else None
+            self.min_q = [self._default_min_q] * n
+            self.max_q = [self._default_max_q] * n
+            self.home_q = [(self._default_min_q + self._default_max_q) // 2] * n
+            if self.config is not None:
+                self._apply_config(self.config)
+            self.targets_q = list(self.home_q) if self.protocol == "native" else [0] * n
+            self.applied_q = [0] * n
+            self.slew_q = [0] * n
+            self.state = BoardState.DISARMED
+            self.crc_errors = self.clamp_hits = self.watchdog_trips = 0
+            self.frames: collections.Counter[str] = collections.Counter()
+            self._seq = 0
+            self._last_seq = 0
+            self._last_valid = time.monotonic()
+            self._decoder = native.FrameDecoder()
+            self._maestro = maestro.CommandParser()
+            self._maestro_errors = 0
+            self._ssc = ssc32.LineParser()
+
+    def start(self) -> str:
+        """Open the pty and start the board thread; returns the path to connect to."""
+        if self._thread is not None:
+            return self.path
+        self._plug()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"simboard-{self.protocol}", daemon=True)
+        self._thread.start()
+        return self.path
+
+    def stop(self) -> None:
+        """Stop the thread and close the pty."""
+        self._stop.set()
+        self._kick()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        self._unplug()
+        for fd in (self._wake_r, self._wake_w):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self._wake_r = self._wake_w = -1
+
+    def __enter__(self) -> SimBoard:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def path(self) -> str:
+        """The link if one was asked for, else the pty's path."""
+        if self.link is not None:
+            return str(self.link)
+        if self._pty_path is None:
+            raise HardwareError("the simulated board is not started")
+        return self._pty_path
+
+    @property
+    def pty_path(self) -> str | None:
+        """The current pty's own path (None while unplugged)."""
+        return self._pty_path
+
+    def unplug(self) -> None:
+        """Pull the cable: the pty goes away, the host's reads fail and its writes raise EIO."""
+        self._unplug()
+        self._kick()
+
+    def replug(self, *, reboot: bool = True) -> str:
+        """Plug back in on a new pty (the link follows); `reboot` power-cycles the board too."""
+        if reboot:
+            self.boot()
+        self._plug()
+        self._kick()
+        return self.path
+
+    def stall(self) -> None:
+        """Stop reading and fill the OS buffer, so that the host's writes find no room."""
+        with self._lock:
+            self._stalled = True
+            slave = self._slave
+        self._kick()
+        if slave is None:
+            return
+        # Writing into our own slave end fills the same queue the host writes into.
+        os.set_blocking(slave, False)
+        filled = 0
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                filled += os.write(slave, b"\x00" * 4096)
+        with self._lock:
+            self._filler += filled
+
+    def resume(self) -> None:
+        """Read again (the filler bytes are discarded first)."""
+        with self._lock:
+            self._stalled = False
+        self._kick()
+
+    def inject(self, data: bytes) -> None:
+        """Send raw bytes to the host, as line noise would."""
+        self._send(data)
+
+    def snapshot(self) -> SimState:
+        """The board's state now."""
+        with self._lock:
+            return SimState(
+                protocol=self.protocol,
+                state=self.state.name,
+                applied_us=self._app(self.applied_q),
+                targets_us=self._app(self.targets_q),
+                config=self.config,
+                crc_errors=self.crc_errors + self._maestro.errors + self._ssc.errors,
+                clamp_hits=self.clamp_hits,
+                watchdog_trips=self.watchdog_trips,
+                frames=dict(self.frames),
+                plugged=self._master is not None,
+                stalled=self._stalled,
+            )
+
+    def wait_for(self, predicate: Callable[[SimState], bool], timeout: float = 10.0) -> SimState:
+        """Poll until `predicate(snapshot())` holds; raises TimeoutError with the last state."""
+        deadline = time.monotonic() + timeout
+        while True:
+            state = self.snapshot()
+            if predicate(state):
+                return state
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"simulated board never reached the condition; last state {state}")
+            time.sleep(0.005)
+
+    # ------------------------------------------------------------------ pty
+    def _plug(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        path = os.ttyname(slave)
+        if self.link is not None:
+            tmp = self.link.with_name(self.link.name + ".new")
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+            tmp.symlink_to(path)
+            os.replace(tmp, self.link)
+        with self._lock:
+            self._master, self._slave, self._pty_path = master, slave, path
+            self._filler = 0
+
+    def _unplug(self) -> None:
+        with self._lock:
+            fds = (self._master, self._slave)
+            self._master = self._slave = self._pty_path = None
+            self._stalled = False
+        for fd in fds:
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        if self.link is not None:
+            with contextlib.suppress(FileNotFoundError):
+                self.link.unlink()
+
+    def _kick(self) -> None:
+        with contextlib.suppress(OSError):
+            os.write(self._wake_w, b"!")
+
+    # ------------------------------------------------------------------ board loop
+    def _run(self) -> None:
+        next_frame = time.monotonic() + FRAME_S
+        wire_free = 0.0  # when the paced UART has finished receiving what we have read
+        chunk = 16 if self.baud else 4096
+        while not self._stop.is_set():
+            with self._lock:
+                master = self._master if not self._stalled else None
+            fds = [self._wake_r] + ([master] if master is not None else [])
+            try:
+                readable, _, _ = select.select(fds, [], [], max(0.0, next_frame - time.monotonic()))
+            except (OSError, ValueError):
+                readable = []  # the pty was closed under us by unplug()
+            if self._wake_r in readable:
+                with contextlib.suppress(OSError):
+                    os.read(self._wake_r, 512)
+            if master is not None and master in readable:
+                data = self._read(master, chunk)
+                if data and self.baud:
+                    now = time.monotonic()
+                    wire_free = max(wire_free, now) + len(data) * 10.0 / self.baud
+                    if wire_free > now:
+                        time.sleep(wire_free - now)
+                if data:
+                    self._send(self._feed(data, time.monotonic()))
+            now = time.monotonic()
+            if now >= next_frame:
+                self._send(self._frame(now))
+                next_frame += FRAME_S
+                if next_frame <= now:
+                    next_frame = now + FRAME_S
+
+    def _read(self, master: int, chunk: int) -> bytes:
+        try:
+            data = os.read(master, 4096 if self._filler else chunk)
+        except (BlockingIOError, OSError):
+            return b""
+        with self._lock:
+            if self._filler:
+                skip = min(self._filler, len(data))
+                self._filler -= skip
+                data = data[skip:]
+        return data
+
+    def _send(self, data: bytes) -> None:
+        if not data:
+            return
+        with self._lock:
+            master = self._master
+        if master is None:
+            return
+        # A host that does not read loses replies, as with a real UART.
+        with contextlib.suppress(OSError):
+            os.write(master, data)
+
+    def _app(self, values: list[int]) -> tuple[float, ...]:
+        return tuple(values[c] / 4.0 for c in self.channels)
+
+    def _app_q(self, values: Sequence[int]) -> tuple[int, ...]:
+        return tuple(values[c] for c in self.channels)
+
+    def _set_target(self, ch: int, q: int) -> None:
+        """Clamp one raw target into the board's limits; 0 switches the output off."""
+        if q == 0:
+            self.targets_q[ch] = 0
+            return
+        clamped = min(max(q, self.min_q[ch]), self.max_q[ch])
+        self.clamp_hits += clamped != q
+        self.targets_q[ch] = clamped
+
+    def _record(self, now: float, raw_q: Sequence[int]) -> None:
+        raw = self._app_q(raw_q)
+        self.received_q.append(raw)
+        self.target_log.append((now, raw))
+
+    def _frame(self, now: float) -> bytes:
+        """One 20 ms PWM frame: watchdog, slew, periodic telemetry."""
+        with self._lock:
+            if self.protocol == "native":
+                self._watchdog(now)
+            for ch in range(self._n):
+                target, applied = self.targets_q[ch], self.applied_q[ch]
+                if self.state in (BoardState.DISARMED, BoardState.ESTOP) and self.protocol == "native":
+                    self.applied_q[ch] = 0
+                elif target == 0 or applied == 0 or self.slew_q[ch] <= 0:
+                    self.applied_q[ch] = target
+                else:
+                    step = min(max(target - applied, -self.slew_q[ch]), self.slew_q[ch])
+                    self.applied_q[ch] = applied + step
+            self.frame_log.append(self._app(self.applied_q))
+            if self.protocol != "native":
+                self.state = BoardState.ACTIVE if any(self.applied_q) else BoardState.DISARMED
+                return b""
+            return self._telem()
+
+    # ------------------------------------------------------------------ native
+    def _apply_config(self, config: BoardConfig) -> None:
+        self.config = config
+        self.min_q[:4] = config.min_q
+        self.max_q[:4] = config.max_q
+        self.home_q[:4] = config.home_q
+        self.slew_q = [config.slew_q] * self._n
+
+    def _watchdog(self, now: float) -> None:
+        cfg = self.config or BoardConfig()
+        quiet_ms = (now - self._last_valid) * 1e3
+        if self.state == BoardState.ACTIVE and quiet_ms > cfg.hold_ms:
+            self.state = BoardState.HOLD
+            self.watchdog_trips += 1
+        if self.state == BoardState.HOLD and quiet_ms > cfg.hold_ms + cfg.relax_ms:
+            self.state = BoardState.RELAXED
+            if cfg.failsafe == Failsafe.OFF:
+                self.targets_q[:4] = [0, 0, 0, 0]
+            elif cfg.failsafe == Failsafe.HOME:
+                self.targets_q[:4] = list(cfg.home_q)
+
+    def _out(self, type_: MsgType, body: bytes) -> bytes:
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFFFF
+        return native.encode_frame(type_, seq, body)
+
+    def _telem(self) -> bytes:
+        t = native.Telemetry(
+            self._last_seq,
+            (self.applied_q[0], self.applied_q[1], self.applied_q[2], self.applied_q[3]),
+            int(self.state),
+            self.crc_errors,
+            self.clamp_hits,
+            self.watchdog_trips,
+        )
+        return self._out(MsgType.TELEM, t.encode())
+
+    def _ack(self, seq: int, status: AckStatus) -> bytes:
+        return self._out(MsgType.ACK, native.Ack(seq, int(status)).encode())
+
+    def _feed(self, data: bytes, now: float) -> bytes:
+        with self._lock:
+            if self.protocol == "native":
+                return self._feed_native(data, now)
+            if self.protocol == "maestro":
+                return self._feed_maestro(data, now)
+            return self._feed_ssc32(data, now)
+
+    def _feed_native(self, data: bytes, now: float) -> bytes:
+        before = self._decoder.errors
+        frames = self._decoder.feed(data)
+        self.crc_errors += self._decoder.errors - before
+        out = bytearray()
+        # Only the newest SET_TARGETS of a burst is applied (latest wins on the board too).
+        newest = max((i for i, f in enumerate(frames) if f.type == MsgType.SET_TARGETS), default=-1)
+        for i, frame in enumerate(frames):
+            self._last_valid = now
+            self._last_seq = frame.seq
+            try:
+                name = MsgType(frame.type).name
+            except ValueError:
+                out += self._ack(frame.seq, AckStatus.BAD_VALUE)
+                continue
+            self.frames[name] += 1
+            out += self._native_frame(frame, now, apply=i == newest)
+        return bytes(out)
+
+    def _native_frame(self, frame: native.Frame, now: float, *, apply: bool) -> bytes:
+        t = frame.type
+        if t == MsgType.SET_TARGETS:
+            try:
+                raw = native.decode_targets(frame.body)
+            except ValueError:
+                return self._ack(frame.seq, AckStatus.BAD_LENGTH)
+            self._record(now, raw)
+            if self.state in (BoardState.DISARMED, BoardState.ESTOP):
+                return self._ack(frame.seq, AckStatus.NOT_ARMED)
+            if not apply:
+                return b""
+            for ch, q in enumerate(raw):
+                self._set_target(ch, q)
+            self.state = BoardState.ACTIVE
+            return self._telem()
+        if t == MsgType.PING:
+            return self._telem()
+        if t == MsgType.CONFIG:
+            try:
+                config = BoardConfig.decode(frame.body)
+            except ValueError as exc:
+                status = AckStatus.BAD_LENGTH if "length" in str(exc) else AckStatus.BAD_VALUE
+                return self._ack(frame.seq, status)
+            self._apply_config(config)
+            if self.state in (BoardState.DISARMED, BoardState.ESTOP):
+                self.targets_q[:4] = list(config.home_q)
+            return self._ack(frame.seq, AckStatus.OK)
+        if t == MsgType.ESTOP:
+            self.state = BoardState.ESTOP
+            self.applied_q[:4] = [0, 0, 0, 0]
+            return self._ack(frame.seq, AckStatus.OK)
+        if t == MsgType.GET_INFO:
+            info = native.Info(native.PROTOCOL_VERSION, 4, self.firmware)
+            return self._out(MsgType.INFO, info.encode())
+        if t == MsgType.ARM:
+            if frame.body != native.ARM_MAGIC.to_bytes(2, "little"):
+                return self._ack(frame.seq, AckStatus.BAD_VALUE)
+            if self.state in (BoardState.DISARMED, BoardState.ESTOP):
+                # Outputs resume at the current targets, clamped to the current limits.
+                for ch in range(4):
+                    if self.targets_q[ch]:
+                        self._set_target(ch, self.targets_q[ch])
+                self.applied_q[:4] = self.targets_q[:4]
+            self.state = BoardState.ACTIVE
+            return self._ack(frame.seq, AckStatus.OK)
+        return self._ack(frame.seq, AckStatus.BAD_VALUE)  # a board → host type sent to the board
+
+    # ------------------------------------------------------------------ maestro
+    def _feed_maestro(self, data: bytes, now: float) -> bytes:
+        before = self._maestro.errors
+        commands = self._maestro.feed(data)
+        if self._maestro.errors != before:
+            self._maestro_errors |= maestro.ERROR_SERIAL_PROTOCOL
+        out = bytearray()
+        for cmd in commands:
+            self.frames[f"{cmd.op:#04x}"] += 1
+            if cmd.op in (maestro.SET_TARGET, maestro.SET_MULTIPLE_TARGETS):
+                if not cmd.channel + len(cmd.values) <= self._n:
+                    self._maestro_errors |= maestro.ERROR_SERIAL_PROTOCOL
+                    continue
+                raw = list(self.targets_q)
+                for i, q in enumerate(cmd.values):
+                    raw[cmd.channel + i] = q
+                    self._set_target(cmd.channel + i, q)
+                self._record(now, raw)
+            elif cmd.op == maestro.SET_SPEED and cmd.channel < self._n:
+                self.slew_q[cmd.channel] = 2 * cmd.values[0]  # speed is per 10 ms
+            elif cmd.op == maestro.GET_ERRORS:
+                bits, self._maestro_errors = self._maestro_errors, 0
+                out += bits.to_bytes(2, "little")
+            elif cmd.op == maestro.GET_POSITION and cmd.channel < self._n:
+                out += self.applied_q[cmd.channel].to_bytes(2, "little")
+            elif cmd.op == maestro.GO_HOME:
+                self.targets_q = [0] * self._n
+        return bytes(out)
+
+    # ------------------------------------------------------------------ ssc32
+    def _feed_ssc32(self, data: bytes, now: float) -> bytes:
+        out = bytearray()
+        for line in self._ssc.feed(data):
+            self.frames["line"] += 1
+            if line.pulses_us:
+                raw = list(self.targets_q)
+                for ch, us in line.pulses_us.items():
+                    q = 0 if us is None else us * 4
+                    raw[ch] = q
+                    before = self.applied_q[ch]
+                    self._set_target(ch, q)
+                    frames = (line.time_ms or 0) / (FRAME_S * 1e3)
+                    delta = abs(self.targets_q[ch] - before)
+                    self.slew_q[ch] = 0 if frames <= 1 or not before else max(1, round(delta / frames))
+                self._record(now, raw)
+            if line.query:
+                out += b"+" if self.applied_q != self.targets_q else b"."
+            if line.version:
+                out += f"{self.firmware}\r".encode()
+        return bytes(out)

@@ -1,0 +1,139 @@
+"""The real app in a real browser: headless Debian chromium driven by playwright.
+
+One server and one page for the module (a page load costs seconds on this machine); each test
+drives a widget the way a person does and reads the answer back from the page.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from app.kinematics import Leg
+from app.viewer.serve import start
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def app() -> Iterator[object]:
+    leg_app = start(Leg(), host="127.0.0.1", port=0)
+    yield leg_app
+    leg_app.server.stop()
+
+
+@pytest.fixture(scope="module")
+def page(browser, app) -> Iterator[object]:
+    page = browser.new_page()
+    page.goto(f"http://127.0.0.1:{app.server.get_port()}")
+    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
+    page.get_by_text("Readouts").wait_for(timeout=60_000)
+    _close_notifications(page)
+    yield page
+    page.close()
+
+
+def _close_notifications(page) -> None:
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline:
+        notes = page.locator(".mantine-Notification-root")
+        if notes.count() == 0:
+            time.sleep(0.3)
+            if page.locator(".mantine-Notification-root").count() == 0:
+                return
+            continue
+        try:
+            notes.first.locator("button").first.click(timeout=1000)
+        except Exception:
+            time.sleep(0.2)
+
+
+def _control_id(page, label: str) -> str:
+    return page.locator("label", has_text=label).first.get_attribute("for")
+
+
+def _canvas_pixels(page) -> np.ndarray:
+    from PIL import Image
+
+    png = page.locator("canvas").first.screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def _readout_foot(page) -> tuple[float, ...]:
+    text = page.locator("td", has_text="foot (mm)").locator("xpath=..").inner_text()
+    return tuple(float(v) for v in re.findall(r"-?\d+\.\d+", text))
+
+
+def _wait_until(predicate, timeout: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not met in time")
+        time.sleep(0.1)
+
+
+def test_canvas_shows_the_leg_and_changes_when_it_moves(page, app):
+    time.sleep(1.5)  # let the software renderer draw a few frames
+    before = _canvas_pixels(page)
+    # Not blank: the leg's colours stand out from the white background.
+    coloured = np.abs(before - before.mean(axis=-1, keepdims=True)).sum(axis=-1) > 60
+    assert coloured.sum() > 500
+    app.controller.set_inputs((0.5, 0.5, -0.5, -0.5))
+    time.sleep(1.5)
+    after = _canvas_pixels(page)
+    assert np.abs(after - before).sum(axis=-1).astype(bool).sum() > 500
+    app.controller.home()
+
+
+def test_servo_slider_changes_the_foot_readout(page, app):
+    app.controller.home()
+    _wait_until(lambda: _readout_foot(page)[:3] == (17.68, 0.0, -42.68))
+    slider = page.locator(f'[id="{_control_id(page, "ch1 (°)")}"] [role="slider"]')
+    slider.focus()
+    slider.press("End")  # to +stroke: fires the Python callback like a drag would
+    stroke_deg = math.degrees(float(app.leg.stroke[0]))
+    expected = app.leg.fk(np.radians([stroke_deg, 0, 0, 0])).foot * 1e3
+    _wait_until(lambda: np.allclose(_readout_foot(page)[:3], expected, atol=0.006))
+    assert abs(float(slider.get_attribute("aria-valuenow")) - stroke_deg) < 1e-6
+
+
+def test_typed_foot_target_moves_the_sliders_to_the_ik_answer(page, app):
+    app.controller.home()
+    target_mm = (12.0, 5.0, -40.0)
+    for axis, value in zip("xyz", target_mm, strict=True):
+        box = page.locator(f'[id="{_control_id(page, f"{axis} (mm)")}"]')
+        box.fill(str(value))
+        box.press("Enter")
+    expected = np.degrees(app.leg.ik(np.array(target_mm) * 1e-3, 0.0).inputs)
+
+    def sliders_at_answer() -> bool:
+        values = [
+            float(page.locator(f'[id="{_control_id(page, f"ch{i} (°)")}"] [role="slider"]').get_attribute("aria-valuenow"))
+            for i in range(1, 5)
+        ]
+        return np.allclose(values, expected, atol=0.006)
+
+    _wait_until(sliders_at_answer)
+    assert "target reachable" in page.inner_text("body")
+
+
+def test_unreachable_target_shows_red_and_its_reason(page, app):
+    app.controller.home()
+    box = page.locator(f'[id="{_control_id(page, "z (mm)")}"]')
+    box.fill("-90")
+    box.press("Enter")
+    _wait_until(lambda: "out of reach" in page.inner_text("body"))
+    status = page.get_by_text("out of reach").first
+    assert "distance from the hip" in status.inner_text()
+    colour = status.evaluate("el => getComputedStyle(el).color")
+    assert colour == "rgb(198, 40, 40)"
+    # The leg stopped at the edge, still reachable, and the target marker is red.
+    pose = app.controller.pose
+    assert not pose.target_reachable and bool(app.leg.ik(np.array(pose.foot), pose.theta3).reachable)
+    app.controller.home()
