@@ -153,7 +153,9 @@ def test_maestro_multiple_targets() -> None:
         maestro.set_target(0, 0x4000)
 
 
-@given(st.dictionaries(st.integers(0, 31), st.integers(500, 2500), min_size=1, max_size=8), st.integers(1, 9999))
+@given(
+    st.dictionaries(st.integers(0, 31), st.integers(500, 2500), min_size=1, max_size=8), st.integers(1, 9999)
+)
 def test_ssc32_parser_round_trip(pulses: dict[int, int], time_ms: int) -> None:
     lines = ssc32.LineParser().feed(ssc32.group_move(pulses, time_ms=time_ms))
     assert lines == [ssc32.Line(dict(pulses), time_ms)]
@@ -181,7 +183,7 @@ def test_drivers_map_channels() -> None:
     n = make_driver("native", ChannelLimits.uniform(controller=(3, 2, 1, 0)), rate_hz=50)
     frame = FrameDecoder().feed(n.targets((4400, 5000, 6000, 7000)).data)[0]
     assert native.decode_targets(frame.body) == (7000, 6000, 5000, 4400)
-    with pytest.raises(ValueError, match="native board has channels 0..3"):
+    with pytest.raises(ValueError, match=r"native board has channels 0\.\.3"):
         make_driver("native", limits, rate_hz=50)
     with pytest.raises(ValueError, match="unknown protocol"):
         make_driver("dynamixel", limits, rate_hz=50)

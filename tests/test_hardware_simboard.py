@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Iterator
 
@@ -94,7 +95,7 @@ def test_clamps_and_slews(board: SimBoard, host: Host) -> None:
     board.wait_for(lambda s: s.applied_us[:2] == (1900.0, 1100.0), TIMEOUT)
     # Slew: 100 quarter-µs (25 µs) per 20 ms frame, never more, in every frame the board ran.
     frames = [f for f in board.frame_log if f[0] > 0]
-    steps = [(abs(b[0] - a[0]), abs(b[1] - a[1])) for a, b in zip(frames, frames[1:], strict=False)]
+    steps = [(abs(b[0] - a[0]), abs(b[1] - a[1])) for a, b in itertools.pairwise(frames)]
     assert max(max(s) for s in steps) == 25.0
     assert len(frames) >= (1900 - 1500) / 25  # it did take as many frames as the slew demands
     assert board.snapshot().applied_us[3] == 0.0
@@ -183,27 +184,26 @@ def test_link_follows_replug(tmp_path) -> None:
 
 
 def test_maestro_board() -> None:
-    with SimBoard("maestro", channels=(4, 5, 6, 7), limits_us=(1000.0, 2000.0)) as board:
-        with serial.Serial(board.path, timeout=TIMEOUT) as port:
-            port.write(maestro.set_target(4, 6000) + maestro.set_multiple_targets(5, [9000, 3000, 0]))
-            port.write(b"\x05" + maestro.get_errors())  # a stray data byte: protocol error
-            assert int.from_bytes(port.read(2), "little") & maestro.ERROR_SERIAL_PROTOCOL
-            port.write(maestro.get_errors())
-            assert port.read(2) == b"\x00\x00"  # reading cleared it
-            s = board.wait_for(lambda s: s.applied_us == (1500.0, 2000.0, 1000.0, 0.0), TIMEOUT)
-            assert s.clamp_hits == 2
-            port.write(maestro.get_position(5))
-            assert int.from_bytes(port.read(2), "little") == 8000
+    board = SimBoard("maestro", channels=(4, 5, 6, 7), limits_us=(1000.0, 2000.0))
+    with board, serial.Serial(board.start(), timeout=TIMEOUT) as port:
+        port.write(maestro.set_target(4, 6000) + maestro.set_multiple_targets(5, [9000, 3000, 0]))
+        port.write(b"\x05" + maestro.get_errors())  # a stray data byte: protocol error
+        assert int.from_bytes(port.read(2), "little") & maestro.ERROR_SERIAL_PROTOCOL
+        port.write(maestro.get_errors())
+        assert port.read(2) == b"\x00\x00"  # reading cleared it
+        s = board.wait_for(lambda s: s.applied_us == (1500.0, 2000.0, 1000.0, 0.0), TIMEOUT)
+        assert s.clamp_hits == 2
+        port.write(maestro.get_position(5))
+        assert int.from_bytes(port.read(2), "little") == 8000
 
 
 def test_ssc32_board() -> None:
-    with SimBoard("ssc32") as board:
-        with serial.Serial(board.path, timeout=TIMEOUT) as port:
-            port.write(b"#0P1500#1P3000#2P1200#3P1800T20\r")
-            board.wait_for(lambda s: s.applied_us == (1500.0, 2500.0, 1200.0, 1800.0), TIMEOUT)
-            port.write(b"Q\r")
-            assert port.read(1) == b"."
-            port.write(ssc32.outputs_off([0, 1, 2, 3]))
-            board.wait_for(lambda s: s.applied_us == (0.0,) * 4, TIMEOUT)
-            port.write(b"VER\r")
-            assert port.read_until(b"\r").startswith(b"antleg")
+    with SimBoard("ssc32") as board, serial.Serial(board.path, timeout=TIMEOUT) as port:
+        port.write(b"#0P1500#1P3000#2P1200#3P1800T20\r")
+        board.wait_for(lambda s: s.applied_us == (1500.0, 2500.0, 1200.0, 1800.0), TIMEOUT)
+        port.write(b"Q\r")
+        assert port.read(1) == b"."
+        port.write(ssc32.outputs_off([0, 1, 2, 3]))
+        board.wait_for(lambda s: s.applied_us == (0.0,) * 4, TIMEOUT)
+        port.write(b"VER\r")
+        assert port.read_until(b"\r").startswith(b"antleg")

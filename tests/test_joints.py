@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app.kinematics import Leg
@@ -55,7 +55,7 @@ def chain(leg, j):
     }
 
 
-def check_closes(leg, inputs, tol=1e-12):
+def check_closes(leg, inputs, tol=1e-12, *, axes=True):
     j = leg.joint_positions(inputs)
     ch = chain(leg, j)
     state = leg.fk(inputs)
@@ -69,7 +69,8 @@ def check_closes(leg, inputs, tol=1e-12):
         np.testing.assert_allclose(ch["distal"][k] @ d20, state.d2, atol=tol)
     # The rolls put every parallelogram axis on the leg-plane normal.
     for link in ("femur", "crank", "tibia", "coupler"):
-        np.testing.assert_allclose(ch[link] @ ch["n0"], n, atol=tol)
+        if axes:
+            np.testing.assert_allclose(ch[link] @ ch["n0"], n, atol=tol)
     np.testing.assert_allclose(ch["femur"] @ d10, state.d1, atol=tol)
     np.testing.assert_allclose(ch["c2_tibia"], ch["c2_coupler"], atol=tol)
     np.testing.assert_allclose(ch["foot"], state.foot, atol=tol)
@@ -79,7 +80,32 @@ def check_closes(leg, inputs, tol=1e-12):
 @given(inputs_in_stroke)
 @settings(max_examples=300, deadline=None)
 def test_every_loop_closes_over_the_stroke_box(inputs):
-    check_closes(LEG, inputs)
+    # Near the straight leg its plane is barely defined (exactly straight, not at all): the
+    # error of the axes grows as 1/sin ψ while the points still meet.
+    margin = float(LEG.margins(inputs).leg)
+    check_closes(LEG, inputs, 1e-12 if margin > 1e-3 else 1e-9, axes=margin > 1e-6)
+
+
+@given(inputs_in_stroke, st.lists(st.floats(-1e-4, 1e-4), min_size=4, max_size=4))
+@settings(max_examples=200, deadline=None)
+def test_values_are_continuous_away_from_the_straight_leg(inputs, step):
+    """A step of 1e-4 rad moves every joint by little, wherever the leg is not near straight."""
+    nearby = inputs + np.array(step)
+    assume(min(float(LEG.margins(inputs).leg), float(LEG.margins(nearby).leg)) > 0.05)
+    a, b = LEG.joint_positions(inputs), LEG.joint_positions(nearby)
+    for name in JOINT_NAMES:
+        change = (b[name] - a[name] + math.pi) % (2 * math.pi) - math.pi
+        assert abs(change) < 1e-2, name
+
+
+def test_exactly_straight_leg_is_defined():
+    """Knee flexion (+ + − −) at 22.5° makes ψ = 180°: values are finite and the points meet."""
+    inputs = np.radians([22.5, 22.5, -22.5, -22.5])
+    assert float(LEG.margins(inputs).leg) < 1e-9
+    j = LEG.joint_positions(inputs)
+    assert all(math.isfinite(v) for v in j.values())
+    assert j["knee"] == pytest.approx(math.pi - LEG.psi0)
+    check_closes(LEG, inputs, 1e-9, axes=False)
 
 
 @given(inputs_in_stroke)

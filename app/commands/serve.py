@@ -41,8 +41,13 @@ def run(args: argparse.Namespace) -> int:
     if not loopback:
         print(f"antleg: warning: binding {args.host} lets other machines drive this leg (and its hardware)",
               file=sys.stderr)
-    app = start(leg, host=args.host, port=args.port, policy=args.policy, serial=args.serial,
-                protocol=args.protocol)
+    from app.hardware import HardwareError
+
+    try:
+        app = start(leg, host=args.host, port=args.port, policy=args.policy, serial=args.serial,
+                    protocol=args.protocol)
+    except HardwareError as exc:
+        raise UsageError(f"--serial {args.serial}: {exc}") from None
     print(f"antleg: serving {spec.name} at http://{args.host}:{app.server.get_port()}  (Ctrl-C to stop)",
           flush=True)
     app.wait()

@@ -11,12 +11,18 @@ PROTOCOL_CHOICES = ("native", "maestro", "ssc32")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """`--protocol`, `--link`, `--baud`."""
-    parser.add_argument("--protocol", choices=PROTOCOL_CHOICES, default="native", help="protocol the board speaks")
+    parser.add_argument(
+        "--protocol", choices=PROTOCOL_CHOICES, default="native", help="protocol the board speaks"
+    )
     parser.add_argument(
         "--link", metavar="PATH", default=None, help="also make a symlink at PATH to the pty (a stable name)"
     )
     parser.add_argument(
-        "--baud", type=int, default=None, metavar="N", help="pace reads like a UART at N baud (default: no pacing)"
+        "--baud",
+        type=int,
+        default=None,
+        metavar="N",
+        help="pace reads like a UART at N baud (default: no pacing)",
     )
 
 
@@ -49,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
         f"antleg serve --serial {path} --protocol {args.protocol}   (Ctrl-C stops)",
         flush=True,
     )
+
     def _terminate(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
 

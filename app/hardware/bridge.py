@@ -127,6 +127,7 @@ class Bridge:
         cal = leg.spec.channel.all()
         self._min_us = np.array([c.min_pulse_us for c in cal], dtype=float)
         self._max_us = np.array([c.max_pulse_us for c in cal], dtype=float)
+        self._min_list, self._max_list = self._min_us.tolist(), self._max_us.tolist()
         # Quarter-µs limits rounded inward, so a rounded pulse can never leave [min, max].
         self._min_q = np.ceil(self._min_us * 4.0).astype(np.int64)
         self._max_q = np.floor(self._max_us * 4.0).astype(np.int64)
@@ -160,7 +161,7 @@ class Bridge:
         self._port: str | None = None
         self._protocol: str | None = None
         self._baud = 115200
-        self._target_us: npt.NDArray[np.float64] | None = None
+        self._target_us: tuple[float, ...] | None = None
         self._armed = False
         self._estop = False
         self._arm_pending = False
@@ -276,29 +277,24 @@ class Bridge:
         The pulses come from the calibration (`Leg.pulses_us`) and are clamped to each channel's
         limits. Non-finite input is refused (returns False) and the last target is held.
         """
-        q = np.asarray(inputs_rad, dtype=float)
-        if q.shape != (4,):
-            raise ValueError(f"command() takes 4 input angles, got shape {q.shape}")
-        if not np.all(np.isfinite(q)):
+        q = _four_floats(inputs_rad, "command() takes 4 input angles")
+        if q is None:
             with self._lock:
                 self._rejected += 1
             return False
         with np.errstate(over="ignore", invalid="ignore"):
             pulses = self._leg.pulses_us(q)
             clamped = bool(np.any(np.abs(self._leg.inputs_from_pulses_us(pulses) - q) > 1e-9))
-        return self._set_target(pulses, clamped)
+        return self._set_target(pulses.tolist(), clamped)
 
     def command_pulses_us(self, pulses_us: Sequence[float] | npt.ArrayLike) -> bool:
         """Set the newest target directly in µs (channels 1..4), still clamped; returns at once."""
-        p = np.asarray(pulses_us, dtype=float)
-        if p.shape != (4,):
-            raise ValueError(f"command_pulses_us() takes 4 pulses, got shape {p.shape}")
-        if not np.all(np.isfinite(p)):
+        p = _four_floats(pulses_us, "command_pulses_us() takes 4 pulses")
+        if p is None:
             with self._lock:
                 self._rejected += 1
             return False
-        clipped = np.clip(p, self._min_us, self._max_us)
-        return self._set_target(clipped, bool(np.any(clipped != p)))
+        return self._set_target(p, False)
 
     def status(self) -> BridgeStatus:
         """A consistent snapshot (cheap: the GUI may call it at its refresh rate)."""
@@ -333,7 +329,7 @@ class Bridge:
                 applied = tuple(q / 4.0 for q in self._sent_q)
             else:
                 applied = None
-            commanded = None if self._target_us is None else tuple(float(v) for v in self._target_us)
+            commanded = self._target_us
             rtt = statistics.median(self._rtts) * 1e3 if self._rtts else None
             crc = (driver.decode_errors if driver is not None else 0) + self._old_decode_errors
             crc += 0 if telem is None else telem.crc_errors
@@ -376,9 +372,13 @@ class Bridge:
         return dataclasses.replace(status, line=_line(status))
 
     # ------------------------------------------------------------------ mailbox
-    def _set_target(self, pulses_us: npt.NDArray[np.float64], clamped: bool) -> bool:
+    def _set_target(self, pulses_us: list[float], clamped: bool) -> bool:
         # Defence in depth: whatever the caller computed, the mailbox only holds legal pulses.
-        safe = np.clip(pulses_us, self._min_us, self._max_us)
+        # (Plain floats: four numbers are cheaper in Python than in numpy.)
+        safe = tuple(
+            min(max(p, lo), hi) for p, lo, hi in zip(pulses_us, self._min_list, self._max_list, strict=True)
+        )
+        clamped = clamped or safe != tuple(pulses_us)
         with self._lock:
             self._target_us = safe
             self._clamp_hits += int(clamped)
@@ -517,10 +517,15 @@ class Bridge:
     def _board_dropped_out(self, acked_seq: int, why: str) -> None:
         # The board is off while we believe it armed: it reset or stopped on its own. Never
         # re-arm behind the user's back.
-        if self._armed and self._arm_token is not None and not self._arm_pending:
-            if seq_after(acked_seq, self._arm_token) and acked_seq != self._arm_token:
-                self._armed = False
-                self._sticky.append(f"the board stopped on its own ({why}): arm again")
+        if (
+            self._armed
+            and self._arm_token is not None
+            and not self._arm_pending
+            and seq_after(acked_seq, self._arm_token)
+            and acked_seq != self._arm_token
+        ):
+            self._armed = False
+            self._sticky.append(f"the board stopped on its own ({why}): arm again")
 
     def _hello(self) -> None:
         assert self._driver is not None and self._ser is not None
@@ -581,7 +586,7 @@ class Bridge:
         else:
             self._write(ser, driver.off(), sent_q=(0, 0, 0, 0))
 
-    def _next_pulses(self, target: npt.NDArray[np.float64] | None) -> tuple[int, int, int, int]:
+    def _next_pulses(self, target: tuple[float, ...] | None) -> tuple[int, int, int, int]:
         if self._out_us is None:
             with self._lock:
                 last = self._sent_q
@@ -589,7 +594,7 @@ class Bridge:
                 self._out_us = np.array(last, dtype=float) / 4.0
             else:
                 self._out_us = self._home_us.copy()
-        goal = self._out_us if target is None else target
+        goal = self._out_us if target is None else np.array(target, dtype=float)
         step = np.clip(goal - self._out_us, -self._slew_step_us, self._slew_step_us)
         self._out_us = np.clip(self._out_us + step, self._min_us, self._max_us)
         return self._quarter(self._out_us)
@@ -658,6 +663,17 @@ class Bridge:
             self._driver = None
 
 
+def _four_floats(values: Sequence[float] | npt.ArrayLike, what: str) -> list[float] | None:
+    """Four floats, or None when any is NaN or infinite; ValueError for anything but four numbers."""
+    try:
+        out = [float(v) for v in values]  # type: ignore[union-attr]
+    except TypeError:
+        raise ValueError(f"{what}, got {values!r}") from None
+    if len(out) != 4:
+        raise ValueError(f"{what}, got {len(out)}")
+    return out if all(map(math.isfinite, out)) else None
+
+
 def _fileno(ser: serial.Serial) -> int | None:
     try:
         fd = ser.fileno()
@@ -672,7 +688,10 @@ def _write_some(ser: serial.Serial, data: bytes) -> int:
         return 0
     fd = _fileno(ser)
     if fd is None:
-        return int(ser.write(data) or 0)
+        try:
+            return int(ser.write(data) or 0)
+        except serial.SerialTimeoutException:
+            return 0
     try:
         return os.write(fd, data)
     except BlockingIOError:

@@ -51,7 +51,9 @@ class ChannelLimits:
     failsafe: native.Failsafe = native.Failsafe.OFF
 
     @classmethod
-    def uniform(cls, *, controller: Quad = (0, 1, 2, 3), min_q: int = 4400, max_q: int = 7600) -> ChannelLimits:
+    def uniform(
+        cls, *, controller: Quad = (0, 1, 2, 3), min_q: int = 4400, max_q: int = 7600
+    ) -> ChannelLimits:
         """Equal limits on all four channels, home in the middle (for examples and tests)."""
         home = (min_q + max_q) // 2
         return cls(controller, (min_q,) * 4, (max_q,) * 4, (home,) * 4)  # type: ignore[arg-type]
@@ -169,7 +171,10 @@ class NativeDriver(Driver):
         )
 
     def hello(self) -> list[Outgoing]:
-        return [self._frame(native.MsgType.CONFIG, self.config().encode()), self._frame(native.MsgType.GET_INFO)]
+        return [
+            self._frame(native.MsgType.CONFIG, self.config().encode()),
+            self._frame(native.MsgType.GET_INFO),
+        ]
 
     def targets(self, pulses_q: Quad) -> Outgoing:
         return self._frame(native.MsgType.SET_TARGETS, native.targets_body(self._board_order(pulses_q)))
@@ -258,7 +263,9 @@ class MaestroDriver(_FifoRepliesDriver):
     def _set(self, pulses_q: Quad) -> bytes:
         if self._first is not None:
             return maestro.set_multiple_targets(self._first, pulses_q)
-        return b"".join(maestro.set_target(ch, q) for ch, q in zip(self.limits.controller, pulses_q, strict=True))
+        return b"".join(
+            maestro.set_target(ch, q) for ch, q in zip(self.limits.controller, pulses_q, strict=True)
+        )
 
     def hello(self) -> list[Outgoing]:
         # Maestro speed is in (0.25 µs)/(10 ms): half of our per-20-ms slew.
@@ -317,7 +324,9 @@ class Ssc32Driver(_FifoRepliesDriver):
         return [self.ping()]
 
     def targets(self, pulses_q: Quad) -> Outgoing:
-        move = {ch: self._us(i, q) for i, (ch, q) in enumerate(zip(self.limits.controller, pulses_q, strict=True))}
+        move = {
+            ch: self._us(i, q) for i, (ch, q) in enumerate(zip(self.limits.controller, pulses_q, strict=True))
+        }
         return self._query(ssc32.group_move(move, time_ms=self._time_ms) + ssc32.query_movement())
 
     def off(self) -> Outgoing:

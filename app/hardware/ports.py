@@ -29,7 +29,7 @@ def list_ports() -> list[tuple[str, str]]:
 
 
 def open_port(port: str, *, baud: int = 115200) -> serial.Serial:
-    """Open `port` (a device path or pyserial URL) non-blocking and exclusively.
+    """Open `port` (a device path or pyserial URL) for non-blocking reads, exclusively.
 
     Raises:
         HardwareError: one line saying which port and why (missing, busy, no permission, ...).
@@ -37,7 +37,9 @@ def open_port(port: str, *, baud: int = 115200) -> serial.Serial:
     if not port or not port.strip():
         raise HardwareError("no serial port given")
     try:
-        ser = serial.serial_for_url(port, baudrate=baud, timeout=0, write_timeout=0, exclusive=True)
+        # Reads never wait. Writes to a device are made with os.write by the bridge (pyserial's
+        # non-blocking write spins while the buffer is full); URL handlers get a short timeout.
+        ser = serial.serial_for_url(port, baudrate=baud, timeout=0, write_timeout=0.05, exclusive=True)
     except serial.SerialException as exc:
         raise HardwareError(f"cannot open serial port {port}: {_reason(exc)}") from None
     except (ValueError, OSError) as exc:

@@ -17,6 +17,11 @@ so each value below is the angle between two successive frames:
   atan2(d2·w, det(d1, d2, w)) for the femur and atan2(−d1·w, det(d1, d2, w)) for the crank.
   The neutral value of both is −120° for any leg (n⁰ = −e_y), so the roll is that angle + 120°.
 - `knee` (femur → tibia, about n⁰ at B1): θ4 = ψ − ψ0, ψ the angle between d1 and d2.
+
+Where the leg is straight (ψ = 180°, the paper's singularity, inside the stroke box) the leg
+plane is undefined: a path through it turns the femur, crank and the parallelogram over by 180°
+about their axes, as the core's θ3 jumps by 180° there. Everywhere else every value is a smooth
+function of the inputs, and `knee` is the core's θ4.
 - `coupler_pivot` (crank → coupler, about n⁰ at B2): −θ4 (the parallelogram; a `<mimic>` in
   the URDF).
 
@@ -72,8 +77,13 @@ _SQRT3 = math.sqrt(3.0)
 # γ = atan2(S, C) − (−120°) = atan2(S·cos120° + C·sin120°, C·cos120° − S·sin120°).
 _COS_120, _SIN_120 = -0.5, _K
 
-_SCALAR = SimpleNamespace(sin=math.sin, cos=math.cos, sqrt=math.sqrt, atan2=math.atan2)
-_ARRAY = SimpleNamespace(sin=np.sin, cos=np.cos, sqrt=np.sqrt, atan2=np.arctan2)
+_LEG_SINGULAR_SIN = 1e-9
+"""|d1 × d2| below this: the leg is straight or folded and its plane undefined (as in `Leg`)."""
+
+_SCALAR = SimpleNamespace(
+    sin=math.sin, cos=math.cos, sqrt=math.sqrt, atan2=math.atan2, where=lambda c, a, b: a if c else b
+)
+_ARRAY = SimpleNamespace(sin=np.sin, cos=np.cos, sqrt=np.sqrt, atan2=np.arctan2, where=np.where)
 
 
 def joint_positions(leg: Leg, inputs: npt.ArrayLike) -> dict[str, Any]:
@@ -117,12 +127,18 @@ def _joint_values(q1: Any, q2: Any, q3: Any, q4: Any, phi0: float, psi0: float, 
 
     arc_1, d1, w1 = output(q1, q2, c0, s0)
     arc_4, d2, w4 = output(q4, q3, c1, s1)
-    # N = d1 × d2, the (unnormalised) leg-plane normal.
+    # N = d1 × d2, the (unnormalised) leg-plane normal, as the kinematic core's θ3 takes it.
     nx = d1[1] * d2[2] - d1[2] * d2[1]
     ny = d1[2] * d2[0] - d1[0] * d2[2]
     nz = d1[0] * d2[1] - d1[1] * d2[0]
-    psi = m.atan2(m.sqrt(nx * nx + ny * ny + nz * nz), d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2])
-    knee = psi - psi0
+    norm = m.sqrt(nx * nx + ny * ny + nz * nz)
+    knee = m.atan2(norm, d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]) - psi0
+    # Exactly straight (or folded), the plane is undefined: take the one through d1 and e_y
+    # (θ3 = 0) rather than rounding noise.
+    flat = norm < _LEG_SINGULAR_SIN
+    nx = m.where(flat, d1[1] * d1[0], nx)
+    ny = m.where(flat, d1[1] * d1[1] - 1.0, ny)
+    nz = m.where(flat, d1[1] * d1[2], nz)
 
     def roll(s: Any, c: Any) -> Any:
         return m.atan2(s * _COS_120 + c * _SIN_120, c * _COS_120 - s * _SIN_120)

@@ -323,4 +323,5 @@ def _bar(p: Array, q: Array, normal: Array, size: Proportions) -> trimesh.Trimes
 def _boss(centre: Array, normal: Array, size: Proportions) -> trimesh.Trimesh:
     """A round end of a bar at a joint."""
     h = 0.5 * size.bar_thickness * normal
-    return _rod(centre - h, centre + h, 0.5 * size.bar_width)
+    # Wider than the bar, so that no corner of the bar falls on the rim (and merges with it).
+    return _rod(centre - h, centre + h, 0.6 * size.bar_width)

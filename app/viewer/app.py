@@ -18,6 +18,8 @@ import viser
 from app.kinematics import Leg
 from app.model import ModelFiles
 from app.viewer.controller import LegController, Policy, Pose
+from app.viewer.panels.demos import DemoPanel
+from app.viewer.panels.hardware import HardwarePanel
 from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
 from app.viewer.panels.readouts import ReadoutPanel
 from app.viewer.scene import MM, LegScene
@@ -54,6 +56,8 @@ class LegApp:
         self.servos = ServoPanel(server, self.controller, leg)
         self.theta3 = Theta3Panel(server, self.controller)
         self.readouts = ReadoutPanel(server)
+        self.demos = DemoPanel(server, self.controller)
+        self.hardware = HardwarePanel(server, self.controller, on_leg_changed=self._leg_changed)
         self._stop = threading.Event()
         self.controller.subscribe(self._show)
 
@@ -72,6 +76,20 @@ class LegApp:
             self.servos.show(pose)
             self.theta3.show(pose)
             self.readouts.show(pose)
+            self.demos.show(pose)
+        # Last, outside the GUI batch: the bridge only takes the newest command and returns.
+        self.hardware.show(pose)
+
+    def _leg_changed(self, leg: Leg) -> None:
+        # A new calibration (trim, direction): same geometry, new pulses.
+        with self.controller.lock:
+            self.leg = leg
+            self.controller.leg = leg
+            self.controller.set_inputs(self.controller.pose.inputs, source="calibration")
+
+    def connect_hardware(self, port: str, *, protocol: str) -> None:
+        """Connect the bridge (`antleg serve --serial`); raises HardwareError."""
+        self.hardware.connect(port, protocol=protocol)
 
     def wait(self) -> None:
         """Serve until interrupted (Ctrl-C) or `stop()`."""
@@ -79,7 +97,13 @@ class LegApp:
             while not self._stop.wait(0.5):
                 pass
         finally:
-            self.server.stop()
+            self.close()
+
+    def close(self) -> None:
+        """Stop the app's threads, the bridge and the server."""
+        self.demos.close()
+        self.hardware.close()
+        self.server.stop()
 
     def stop(self) -> None:
         """End `wait()`."""

@@ -67,7 +67,7 @@ class LegScene:
         self._mover_names = [inverse.get(name, name) for name, *_ in self._movers or ()]
         self._marker = scene.add_icosphere("/target", radius=0.035 * reach_mm, color=GREEN, subdivisions=3)
         self._trail = scene.add_spline_catmull_rom(
-            "/trail", points=np.zeros((2, 3)), line_width=2.0, color=TRAIL, visible=False
+            "/trail", points=np.zeros((2, 3)), thickness=2.0, thickness_units="screen", color=TRAIL, visible=False
         )
         self._gizmo = scene.add_transform_controls(
             "/foot_gizmo", scale=0.45 * reach_mm, disable_rotations=True, line_width=3.0, depth_test=False

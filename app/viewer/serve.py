@@ -30,5 +30,9 @@ def start(
     server = viser.ViserServer(host=host, port=port, verbose=False)
     app = LegApp(server, leg, model, policy=policy)
     if serial is not None:
-        app.connect_hardware(serial, protocol=protocol)
+        try:
+            app.connect_hardware(serial, protocol=protocol)
+        except Exception:
+            app.close()
+            raise
     return app

@@ -25,7 +25,7 @@ pytestmark = pytest.mark.browser
 def app() -> Iterator[object]:
     leg_app = start(Leg(), host="127.0.0.1", port=0)
     yield leg_app
-    leg_app.server.stop()
+    leg_app.close()
 
 
 @pytest.fixture(scope="module")

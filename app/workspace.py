@@ -1,0 +1,997 @@
+"""The reachable workspace: its volume with θ3 held fixed and with θ3 free, and clouds to show.
+
+A foot point is *in* the workspace when the closed-form IK of `Leg.ik` is reachable for it:
+`V_fixed` holds the points reachable with θ3 held fixed, `V_free` those reachable for some
+θ3. Volumes are counted on a task-space grid anchored at the hip (point = index · step):
+volume = step³ × (points in). Two readings of "θ3 held fixed" are offered, as the paper does
+not say which it means (`READINGS`): the leg-plane roll θ3 = 0 (the default) and one input
+channel (channel 3) held at neutral. Neither reproduces both of the paper's figures
+(`PAPER_V_FIXED_MM3`, `PAPER_V_FREE_MM3`).
+
+How the exact test avoids a brute-force scan over θ3 (every step is vectorised over points):
+
+1. **Candidates.** Forward kinematics of a 17⁴ grid over the stroke box gives sample feet; any
+   reachable foot lies within `r = ‖J‖max · (half-diagonal of one input cell)` of a sample
+   (×1.25 margin on the sampled Jacobian norm). Grid points in cells of size ≥ r next to a
+   sample cell are the candidates of the coarsest level; the distance from the hip (law of
+   cosines) and the lateral bound below drop more.
+2. **Lateral bound.** For a foot p the knee ψ is fixed, and the IK's abduction step is defined
+   iff `p_y² ≤ u² + (L2 sin ψ)² sin² θ3` (u = L1 − L2 cos ψ): the feasible θ3 lie in
+   `|sin θ3| ≥ s*`, i.e. the two arcs `[a, π − a]` and `[−π + a, −a]` with `a = asin s*`.
+   Each arc is sampled with its own spacing ≤ `theta3_step`, its end points included.
+3. **Scan nearest zero first.** θ3 = 0 is tried first (that is `V_fixed` of the θ3 reading);
+   then the samples ±θ in order of |θ|, dropping each point as soon as one sample reaches
+   it. The zero-ward neighbour of that sample did not, so bisection (10 steps) between them
+   gives the feasible θ3 nearest zero that colours the point.
+4. **Narrow windows.** Near the boundary the feasible θ3 window shrinks below the sample
+   spacing. The stroke margin `m(θ3) = min_i (stroke_i − |q_i|)` is continuous in θ3 with
+   `|dm/dθ3| ≤ max |dq_i/dθ3|` (≈ 1.4 inside the strokes of the default leg;
+   `LIPSCHITZ = 3` is assumed): a point none of whose samples reach it is refined only if
+   its best sample has `m > −LIPSCHITZ · spacing`, by a golden-section search for the
+   maximum of m within one spacing of that sample. On the default leg this finds every
+   point a 0.5° brute-force scan finds, and the narrow windows such a scan misses.
+5. **Coarse to fine in task space.** Levels run from `step · 2^k` (about half of r) down to
+   `step`; each finer level tests exactly the grid points inside the coarse cells that have
+   at least one reachable corner. This assumes no part of `V_free` is thinner than the
+   coarse step (true for the blob-shaped workspace of this leg).
+6. **Channel 3 at neutral.** For each point of `V_free` the roots of q3(θ3) are bracketed by
+   the same samples (sign changes, and local extrema of q3 that come within
+   `LIPSCHITZ · spacing` of zero, refined by golden section), bisected (24 steps) and
+   tested for reachability at the root.
+
+The computation checks `cancel` and reports `progress(fraction)` as it goes; `start` runs it
+in a background thread. Results are cached in memory per leg-file content
+(`LegFile.digest`), step, θ3 step and reading, and on disk (opt-in) under
+`$XDG_CACHE_HOME/antleg/`.
+
+Example:
+    >>> ws = compute(Leg(), step=2e-3)
+    >>> round(ws.v_fixed_mm3, -2), round(ws.v_free_mm3, -2), ws.v_fixed_m3 <= ws.v_free_m3
+    (15900.0, 23400.0, True)
+    >>> bool(Leg().ik(ws.points_free, ws.theta3_free).reachable.all())
+    True
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from app.kinematics import Leg
+
+if TYPE_CHECKING:
+    import trimesh
+
+__all__ = [
+    "DEFAULT_CMAP",
+    "DEFAULT_THETA3_STEP",
+    "LIPSCHITZ",
+    "PAPER_V_FIXED_MM3",
+    "PAPER_V_FREE_MM3",
+    "READINGS",
+    "Cancelled",
+    "Convergence",
+    "Job",
+    "Legend",
+    "Reading",
+    "Workspace",
+    "boundary_mesh",
+    "cache_dir",
+    "clear_cache",
+    "compute",
+    "convergence",
+    "export_ply",
+    "legend",
+    "slice_at",
+    "start",
+    "theta3_colours",
+]
+
+Array = npt.NDArray[np.float64]
+Reading = Literal["theta3", "channel3"]
+
+PAPER_V_FIXED_MM3 = 7681.0
+"""The paper's workspace with θ3 held fixed (mm³); it gives no link lengths or strokes."""
+PAPER_V_FREE_MM3 = 22255.0
+"""The paper's workspace with θ3 free (mm³)."""
+READINGS: dict[str, str] = {
+    "theta3": "leg-plane roll theta3 = 0",
+    "channel3": "input channel 3 held at neutral",
+}
+"""The two readings of "θ3 held fixed", with a one-line description each."""
+DEFAULT_THETA3_STEP = math.radians(10.0)
+"""Largest θ3 sample spacing of the scan (narrow windows in between are refined)."""
+LIPSCHITZ = 2.0
+"""Assumed bound on |dq_i/dθ3| at a fixed foot (measured ≤ 1.41 inside the default strokes)."""
+DEFAULT_CMAP = "crameri:vik"
+"""Diverging scientific colour map (pale at θ3 = 0): the points θ3 adds stand out."""
+MAX_GRID_POINTS = 40_000_000
+"""Refuse steps that would test more grid points than this (memory)."""
+
+_FORMAT = 1  # bump when the algorithm or the cached arrays change
+_EDGE = 1e-9  # rad: keeps samples strictly inside the lateral arcs, where |sin θ2| ≤ 1 holds
+_CHUNK = 65_536  # points per vectorised batch: bounds memory, paces progress and cancel
+_COVER_SAMPLES = 17  # per input axis for the candidate cover
+_BISECT_FREE = 10
+_BISECT_ROOT = 24
+_GOLDEN = 12
+_GOLDEN_RATIO = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+class Cancelled(Exception):
+    """The computation was cancelled through its `cancel` argument."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Workspace:
+    """A computed workspace on a grid anchored at the hip (metres, radians).
+
+    Grid point `i` is at `index_free[i] · step`; `points_free` holds the same in metres.
+    """
+
+    reading: str
+    """Which "θ3 fixed" reading `fixed` follows (a key of `READINGS`)."""
+    step: float
+    """Grid spacing (m)."""
+    theta3_step: float
+    """Largest θ3 sample spacing of the scan (rad)."""
+    index_free: npt.NDArray[np.int32]
+    """(N, 3) grid indices of the points reachable for some θ3."""
+    points_free: Array
+    """(N, 3) those points (m)."""
+    theta3_free: Array
+    """(N,) for each, the feasible θ3 nearest zero (rad): `leg.ik(p, θ3)` reaches p."""
+    fixed: npt.NDArray[np.bool_]
+    """(N,) True where the point is also reachable with θ3 held fixed (per `reading`)."""
+    digest: str
+    """The leg-file content this belongs to (`LegFile.digest`, or a hash of the values)."""
+    elapsed_s: float = 0.0
+    """Time the computation took (0 when it came from the cache)."""
+
+    @property
+    def points_fixed(self) -> Array:
+        """(M, 3) the points reachable with θ3 held fixed (m)."""
+        return self.points_free[self.fixed]
+
+    @property
+    def cell_m3(self) -> float:
+        """Volume of one grid cell (m³)."""
+        return self.step**3
+
+    @property
+    def v_free_m3(self) -> float:
+        """Volume reachable for some θ3 (m³)."""
+        return len(self.points_free) * self.cell_m3
+
+    @property
+    def v_fixed_m3(self) -> float:
+        """Volume reachable with θ3 held fixed (m³)."""
+        return int(np.count_nonzero(self.fixed)) * self.cell_m3
+
+    @property
+    def v_free_mm3(self) -> float:
+        """`v_free_m3` in mm³."""
+        return self.v_free_m3 * 1e9
+
+    @property
+    def v_fixed_mm3(self) -> float:
+        """`v_fixed_m3` in mm³."""
+        return self.v_fixed_m3 * 1e9
+
+    @property
+    def ratio(self) -> float:
+        """V_free / V_fixed (inf when V_fixed is empty)."""
+        return self.v_free_m3 / self.v_fixed_m3 if self.v_fixed_m3 > 0 else math.inf
+
+    @property
+    def bounds(self) -> tuple[Array, Array]:
+        """Lower and upper corner (m) of the free cloud; zeros when it is empty."""
+        if len(self.points_free) == 0:
+            return np.zeros(3), np.zeros(3)
+        return self.points_free.min(axis=0), self.points_free.max(axis=0)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Convergence:
+    """The figures at `step` and at `step / 2`, and how much they moved."""
+
+    coarse: Workspace
+    fine: Workspace
+    tolerance: float
+    """Relative change allowed for `converged` (0.01 = 1 %)."""
+
+    @property
+    def change_fixed(self) -> float:
+        """(V_fixed(h/2) − V_fixed(h)) / V_fixed(h/2)."""
+        return _relative(self.coarse.v_fixed_m3, self.fine.v_fixed_m3)
+
+    @property
+    def change_free(self) -> float:
+        """(V_free(h/2) − V_free(h)) / V_free(h/2)."""
+        return _relative(self.coarse.v_free_m3, self.fine.v_free_m3)
+
+    @property
+    def converged(self) -> bool:
+        """Both figures moved by at most `tolerance` from h to h/2."""
+        return abs(self.change_fixed) <= self.tolerance and abs(self.change_free) <= self.tolerance
+
+
+def _relative(coarse: float, fine: float) -> float:
+    if fine == 0.0:
+        return 0.0 if coarse == 0.0 else math.inf
+    return (fine - coarse) / fine
+
+
+@dataclasses.dataclass(frozen=True)
+class Legend:
+    """What a viewer needs to draw the θ3 colour bar."""
+
+    title: str
+    values_rad: Array
+    """(S,) θ3 at each colour sample, from −limit to +limit."""
+    colours: npt.NDArray[np.uint8]
+    """(S, 3) RGB of each sample."""
+    tick_values_rad: Array
+    """(T,) where the labelled ticks sit."""
+    tick_labels: tuple[str, ...]
+    """(T,) their labels, in degrees."""
+    cmap: str
+
+
+# ---------------------------------------------------------------------------------- progress
+CancelLike = threading.Event | Callable[[], bool] | None
+
+
+class _Ticker:
+    """Maps the progress of a sub-task onto a range of the whole, and checks cancel."""
+
+    def __init__(self, progress: Callable[[float], None] | None, cancel: CancelLike) -> None:
+        self._progress = progress
+        self._cancel = cancel
+        self.lo, self.hi = 0.0, 1.0
+
+    def span(self, lo: float, hi: float) -> None:
+        self.lo, self.hi = lo, hi
+        self(0.0)
+
+    def __call__(self, fraction: float) -> None:
+        c = self._cancel
+        if c is not None and (c.is_set() if isinstance(c, threading.Event) else c()):
+            raise Cancelled("workspace computation cancelled")
+        if self._progress is not None:
+            self._progress(self.lo + (self.hi - self.lo) * min(max(fraction, 0.0), 1.0))
+
+
+# ---------------------------------------------------------------------------------- the test
+def _margin(leg: Leg, inputs: Array) -> Array:
+    """min_i (stroke_i − |q_i|), −inf where the IK is undefined."""
+    slack = leg.stroke - np.abs(inputs)
+    # Pairwise minima: numpy's reduction over a length-4 last axis is several times slower.
+    m = np.minimum(np.minimum(slack[..., 0], slack[..., 1]), np.minimum(slack[..., 2], slack[..., 3]))
+    return np.where(np.isnan(m), -np.inf, m)
+
+
+def _lateral(leg: Leg, p: Array) -> tuple[Array, npt.NDArray[np.bool_]]:
+    """The lower end `a` of the θ3 arcs where the IK's abduction step is defined, and where any is.
+
+    Mirrors steps 1–3 of `Leg.ik`: |p_y| ≤ ρ(θ3) with ρ² = u² + (L2 sin ψ sin θ3)².
+    """
+    L1, L2 = leg.femur, leg.tibia
+    cpsi = (L1 * L1 + L2 * L2 - np.einsum("ij,ij->i", p, p)) / (2.0 * L1 * L2)
+    ok = np.abs(cpsi) <= 1.0
+    k2 = (L2 * L2) * np.clip(1.0 - cpsi * cpsi, 0.0, None)
+    u = L1 - L2 * cpsi
+    need = p[:, 1] ** 2 - u * u
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s2 = np.where(need <= 0.0, 0.0, need / k2)
+    ok &= s2 < 1.0
+    return np.arcsin(np.sqrt(np.clip(s2, 0.0, 1.0))), ok
+
+
+def _arc_samples(a: Array, theta3_step: float) -> tuple[int, Array]:
+    """Samples per arc and their spacing per point: arc [a, π − a] split at most `theta3_step`."""
+    count = math.ceil(math.pi / theta3_step) + 1
+    spacing = np.maximum(math.pi - 2.0 * a - 2.0 * _EDGE, 0.0) / (count - 1)
+    return count, spacing
+
+
+_SIDES = np.array([[1.0], [-1.0]])
+
+
+def _search_free(leg: Leg, p: Array, theta3_step: float, tick: _Ticker) -> tuple[Array, npt.NDArray[np.bool_]]:
+    """For each point, the feasible θ3 nearest zero (NaN where none) and reachability at θ3 = 0."""
+    n = len(p)
+    theta = np.full(n, np.nan)
+    at_zero = leg.ik(p, 0.0).reachable
+    theta[at_zero] = 0.0
+    a, ok = _lateral(leg, p)
+    todo = np.flatnonzero(~at_zero & ok)
+    count, spacing = _arc_samples(a[todo], theta3_step)
+    pu, au, du = p[todo], a[todo], spacing
+    best_m = np.full(len(todo), -np.inf)
+    best_t = np.zeros(len(todo))
+    brackets: list[tuple[npt.NDArray[np.intp], Array, Array]] = []
+    for k in range(count):
+        if len(todo) == 0:
+            break
+        tick(0.8 * k / count)
+        t = _SIDES * (au + _EDGE + k * du)  # (2, n): +θ and −θ at the same |θ|
+        sol = leg.ik(pu, t)
+        m = _margin(leg, sol.inputs)
+        side = np.argmax(m, axis=0)
+        lane = np.arange(len(todo))
+        better = m[side, lane] > best_m
+        best_m = np.where(better, m[side, lane], best_m)
+        best_t = np.where(better, t[side, lane], best_t)
+        hit = sol.reachable.any(axis=0)
+        if not hit.any():
+            continue
+        for s in range(2):
+            sel = sol.reachable[s]
+            # The sample one spacing nearer zero did not reach the point: bisect in between.
+            lo = t[s, sel] - _SIDES[s, 0] * du[sel] if k > 0 else t[s, sel]
+            brackets.append((todo[sel], lo, t[s, sel]))
+        keep = ~hit
+        todo, pu, au, du, best_m, best_t = (x[keep] for x in (todo, pu, au, du, best_m, best_t))
+    if brackets:
+        idx = np.concatenate([b[0] for b in brackets])
+        lo = np.concatenate([b[1] for b in brackets])
+        hi = np.concatenate([b[2] for b in brackets])
+        hi = _bisect_reachable(leg, p[idx], lo, hi, _BISECT_FREE)
+        _keep_nearest_zero(theta, idx, hi)
+    tick(0.85)
+    # Narrow windows between samples: refine around the best sample where m might reach 0.
+    # The window's peak lies within half a spacing of some sample, so that sample is within
+    # LIPSCHITZ · spacing / 2 of the peak's margin.
+    cand = best_m > -0.5 * LIPSCHITZ * du
+    if cand.any():
+        idx, tc, dc, ac = todo[cand], best_t[cand], du[cand], au[cand]
+        sign = np.where(tc < 0.0, -1.0, 1.0)
+        lo_arc, hi_arc = ac + _EDGE, math.pi - ac - _EDGE
+        x0 = sign * np.clip(np.abs(tc) - dc, lo_arc, hi_arc)
+        x1 = sign * np.clip(np.abs(tc) + dc, lo_arc, hi_arc)
+        found = _golden_reach(leg, p[idx], x0, x1)
+        got = ~np.isnan(found)
+        if got.any():
+            # Every sample missed these points, so the one just nearer zero bounds the window.
+            f, a_f, d_f = found[got], ac[got], dc[got]
+            k_below = np.floor((np.abs(f) - a_f - _EDGE) / np.maximum(d_f, 1e-300))
+            lo = np.sign(f) * (a_f + _EDGE + np.maximum(k_below, 0.0) * d_f)
+            hi = _bisect_reachable(leg, p[idx[got]], lo, f, _BISECT_FREE)
+            theta[idx[got]] = hi
+    tick(1.0)
+    return theta, at_zero
+
+
+def _bisect_reachable(leg: Leg, p: Array, lo: Array, hi: Array, steps: int) -> Array:
+    """Shrink [lo, hi] (hi reaches p, lo need not) toward the edge; returns the reaching end."""
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        r = leg.ik(p, mid).reachable
+        hi = np.where(r, mid, hi)
+        lo = np.where(r, lo, mid)
+    return hi
+
+
+def _keep_nearest_zero(theta: Array, idx: npt.NDArray[np.intp], values: Array) -> None:
+    """theta[idx] = values, keeping the value of least |θ3| where an index repeats."""
+    order = np.lexsort((np.abs(values), idx))
+    idx, values = idx[order], values[order]
+    first = np.ones(len(idx), dtype=bool)
+    first[1:] = idx[1:] != idx[:-1]
+    theta[idx[first]] = values[first]
+
+
+def _golden(f: Callable[[Array], Array], x0: Array, x1: Array, steps: int) -> tuple[Array, Array]:
+    """Vectorised golden-section search for the maximum of f on [x0, x1]; every x it tried and f."""
+    c = x1 - _GOLDEN_RATIO * (x1 - x0)
+    d = x0 + _GOLDEN_RATIO * (x1 - x0)
+    fc, fd = f(c), f(d)
+    xs, fs = [c, d], [fc, fd]
+    for _ in range(steps):
+        left = fc > fd
+        x1 = np.where(left, d, x1)
+        x0 = np.where(left, x0, c)
+        c, d = np.where(left, x1 - _GOLDEN_RATIO * (x1 - x0), d), np.where(left, c, x0 + _GOLDEN_RATIO * (x1 - x0))
+        x = np.where(left, c, d)
+        fx = f(x)
+        fc, fd = np.where(left, fx, fd), np.where(left, fc, fx)
+        xs.append(x)
+        fs.append(fx)
+    return np.stack(xs), np.stack(fs)
+
+
+def _golden_reach(leg: Leg, p: Array, x0: Array, x1: Array) -> Array:
+    """A θ3 in [x0, x1] that reaches p, found by maximising the stroke margin; NaN where none."""
+    xs, fs = _golden(lambda t: _margin(leg, leg.ik(p, t).inputs), x0, x1, _GOLDEN)
+    best = np.argmax(fs, axis=0)
+    lane = np.arange(len(p))
+    t = xs[best, lane]
+    return np.where(leg.ik(p, t).reachable, t, np.nan)
+
+
+def _search_channel3(leg: Leg, p: Array, theta3_step: float, tick: _Ticker) -> npt.NDArray[np.bool_]:
+    """True where some θ3 puts channel 3 at neutral and reaches the point."""
+    n = len(p)
+    a, ok = _lateral(leg, p)
+    count, du = _arc_samples(a, theta3_step)
+    k = np.arange(count)
+    # (2, count, n): both arcs, samples along each, points.
+    t = _SIDES[:, :, None] * (a + _EDGE + k[:, None] * du)[None]
+    sol = leg.ik(p, t)
+    q3 = sol.inputs[..., 2]
+    m = _margin(leg, sol.inputs)
+    tick(0.5)
+    bound = LIPSCHITZ * du  # m and q3 change by at most this per spacing
+    lo_list: list[Array] = []
+    hi_list: list[Array] = []
+    idx_list: list[npt.NDArray[np.intp]] = []
+    # Sign changes of q3 between neighbours whose margins allow a reachable point in between.
+    q_lo, q_hi = q3[:, :-1], q3[:, 1:]
+    room = 0.5 * (m[:, :-1] + m[:, 1:]) + 0.5 * bound >= 0.0
+    change = (np.sign(q_lo) != np.sign(q_hi)) & np.isfinite(q_lo) & np.isfinite(q_hi) & room & ok
+    s_, k_, i_ = np.nonzero(change)
+    lo_list.append(t[s_, k_, i_])
+    hi_list.append(t[s_, k_ + 1, i_])
+    idx_list.append(i_)
+    # Local extrema of q3 that come near zero without a sign change: two close roots may hide.
+    mid = q3[:, 1:-1]
+    near = (
+        (np.abs(mid) < bound)
+        & (np.abs(mid) <= np.abs(q3[:, :-2]))
+        & (np.abs(mid) <= np.abs(q3[:, 2:]))
+        & (np.sign(q3[:, :-2]) == np.sign(mid))
+        & (np.sign(q3[:, 2:]) == np.sign(mid))
+        & (m[:, 1:-1] + bound >= 0.0)
+        & ok
+    )
+    s_, k_, i_ = np.nonzero(near)
+    if len(i_):
+        sgn = np.sign(q3[s_, k_ + 1, i_])
+        x0, x1 = t[s_, k_, i_], t[s_, k_ + 2, i_]
+        pp = p[i_]
+        xs, fs = _golden(lambda th: -sgn * leg.ik(pp, th).inputs[..., 2], x0, x1, _GOLDEN)
+        best = np.argmax(np.nan_to_num(fs, nan=-np.inf), axis=0)
+        lane = np.arange(len(i_))
+        crossed = fs[best, lane] >= 0.0
+        lo_list.append(t[s_, k_ + 1, i_][crossed])
+        hi_list.append(xs[best, lane][crossed])
+        idx_list.append(i_[crossed])
+    tick(0.7)
+    idx = np.concatenate(idx_list)
+    lo = np.concatenate(lo_list)
+    hi = np.concatenate(hi_list)
+    pp = p[idx]
+    q_at_lo = leg.ik(pp, lo).inputs[..., 2]
+    for _ in range(_BISECT_ROOT):
+        mid_t = 0.5 * (lo + hi)
+        q_mid = leg.ik(pp, mid_t).inputs[..., 2]
+        same = np.sign(q_mid) == np.sign(q_at_lo)
+        lo = np.where(same, mid_t, lo)
+        q_at_lo = np.where(same, q_mid, q_at_lo)
+        hi = np.where(same, hi, mid_t)
+    reach = leg.ik(pp, 0.5 * (lo + hi)).reachable
+    out = np.zeros(n, dtype=bool)
+    out[idx[reach]] = True
+    tick(1.0)
+    return out
+
+
+# ---------------------------------------------------------------------------------- the grid
+_CUBE8 = np.array([(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+_CUBE27 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)])
+_CUBE27_FINE = _CUBE27 + 1  # the 27 fine points of one coarse cell, from its lower corner
+
+
+def _cover(leg: Leg) -> tuple[Array, float]:
+    """Sample feet over the stroke box and the radius around them that holds every reachable foot."""
+    n = _COVER_SAMPLES
+    grids = np.meshgrid(*[np.linspace(-s, s, n) for s in leg.stroke], indexing="ij")
+    q = np.stack(grids, axis=-1).reshape(-1, 4)
+    feet = leg.fk(q).foot
+    jac = leg.jacobian(q[:: max(1, len(q) // 4096)])
+    j_max = 1.25 * float(np.max(np.linalg.norm(jac, ord=2, axis=(-2, -1))))
+    half_diagonal = float(np.sqrt(np.sum((leg.stroke / (n - 1)) ** 2)))
+    return feet, j_max * half_diagonal
+
+
+def _unique_rows(idx: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """Unique integer triples, through a dense mask (faster than np.unique on rows)."""
+    if len(idx) == 0:
+        return idx.reshape(0, 3)
+    lo = idx.min(axis=0)
+    shape = idx.max(axis=0) - lo + 1
+    if int(np.prod(shape)) > MAX_GRID_POINTS:
+        raise ValueError("the grid step is too small for this leg (too many grid points)")
+    mask = np.zeros(tuple(shape), dtype=bool)
+    mask[tuple((idx - lo).T)] = True
+    return np.argwhere(mask) + lo
+
+
+def _base_candidates(leg: Leg, step: float, feet: Array, radius: float) -> npt.NDArray[np.int64]:
+    """Grid indices at `step` that may be reachable: in or next to a cover cell holding a sample."""
+    cell = max(radius, step)
+    marked = _unique_rows(np.floor(feet / cell).astype(np.int64))
+    marked = _unique_rows((marked[:, None, :] + _CUBE27[None]).reshape(-1, 3))
+    # Every grid point whose cover cell is marked.
+    per = math.ceil(cell / step) + 1
+    offsets = np.stack(np.meshgrid(*[np.arange(per + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    if len(marked) * len(offsets) > MAX_GRID_POINTS:
+        raise ValueError("the grid step is too small for this leg (too many grid points)")
+    first = np.floor(marked * cell / step).astype(np.int64)
+    idx = _unique_rows((first[:, None, :] + offsets[None]).reshape(-1, 3))
+    lo = marked.min(axis=0)
+    mask = np.zeros(tuple(marked.max(axis=0) - lo + 1), dtype=bool)
+    mask[tuple((marked - lo).T)] = True
+    c = np.floor(idx * step / cell).astype(np.int64) - lo
+    within = np.all((c >= 0) & (c < mask.shape), axis=1)
+    keep = np.zeros(len(idx), dtype=bool)
+    keep[within] = mask[tuple(c[within].T)]
+    return idx[keep]
+
+
+def _refined_candidates(coarse_in: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """Fine indices (half the step) of the coarse cells with at least one reachable corner."""
+    cells = _unique_rows((coarse_in[:, None, :] - _CUBE8[None]).reshape(-1, 3))
+    return _unique_rows((2 * cells[:, None, :] + _CUBE27_FINE[None]).reshape(-1, 3))
+
+
+# ---------------------------------------------------------------------------------- compute
+_memory: dict[tuple, object] = {}
+_memory_lock = threading.Lock()
+
+
+def _digest(leg: Leg) -> str:
+    return leg.spec.digest or hashlib.sha256(repr(leg.spec).encode()).hexdigest()[:16]
+
+
+def _key(leg: Leg, step: float, theta3_step: float, what: str) -> tuple:
+    return (_FORMAT, _digest(leg), float(f"{step:.9g}"), float(f"{theta3_step:.9g}"), what)
+
+
+def _free_level(
+    leg: Leg, step: float, theta3_step: float, levels: int, tick: _Ticker, lo: float, hi: float
+) -> tuple[npt.NDArray[np.int64], Array, npt.NDArray[np.bool_]]:
+    """(indices in V_free, θ3 nearest zero, reachable at θ3 = 0) at `step`, through `levels` coarser."""
+    key = _key(leg, step, theta3_step, "free")
+    with _memory_lock:
+        hit = _memory.get(key)
+    if hit is not None:
+        return hit  # type: ignore[return-value]
+    if levels > 0:
+        # Coarser levels cost about an eighth each: give them that share of the progress bar.
+        split = lo + (hi - lo) / 8.0
+        coarse_idx, _, _ = _free_level(leg, 2.0 * step, theta3_step, levels - 1, tick, lo, split)
+        candidates = _refined_candidates(coarse_idx)
+        lo = split
+    else:
+        feet, radius = _cover(leg)
+        candidates = _base_candidates(leg, step, feet, radius)
+    theta = np.empty(len(candidates))
+    at_zero = np.empty(len(candidates), dtype=bool)
+    chunks = range(0, len(candidates), _CHUNK)
+    for i, start_ in enumerate(chunks):
+        tick.span(lo + (hi - lo) * i / len(chunks), lo + (hi - lo) * (i + 1) / len(chunks))
+        sl = slice(start_, start_ + _CHUNK)
+        theta[sl], at_zero[sl] = _search_free(leg, candidates[sl] * step, theta3_step, tick)
+    inside = ~np.isnan(theta)
+    result = (candidates[inside], theta[inside], at_zero[inside])
+    with _memory_lock:
+        _memory[key] = result
+    return result
+
+
+def _levels(leg: Leg, step: float) -> int:
+    """How many times coarser than `step` the first level is: about half the cover radius."""
+    _, radius = _cover_cached(leg)
+    return max(0, math.floor(math.log2(radius / (2.0 * step)))) if radius > 2.0 * step else 0
+
+
+def _cover_cached(leg: Leg) -> tuple[Array, float]:
+    key = (_FORMAT, _digest(leg), "cover")
+    with _memory_lock:
+        hit = _memory.get(key)
+    if hit is None:
+        hit = _cover(leg)
+        with _memory_lock:
+            _memory[key] = hit
+    return hit  # type: ignore[return-value]
+
+
+def compute(
+    leg: Leg,
+    *,
+    step: float = 1e-3,
+    theta3_step: float = DEFAULT_THETA3_STEP,
+    reading: Reading = "theta3",
+    progress: Callable[[float], None] | None = None,
+    cancel: CancelLike = None,
+    disk_cache: bool = False,
+) -> Workspace:
+    """The workspace of `leg` on a grid of spacing `step` (m).
+
+    Args:
+        leg: the leg (its leg file's content keys the cache).
+        step: grid spacing (m), > 0.
+        theta3_step: largest θ3 sample spacing (rad), in (0, π]; narrow windows are refined.
+        reading: which "θ3 held fixed" `Workspace.fixed` follows (`READINGS`).
+        progress: called with the fraction done, 0..1, from the computing thread.
+        cancel: a `threading.Event` or a callable; when set/true the computation raises `Cancelled`.
+        disk_cache: also read and write `cache_dir()`.
+
+    Raises:
+        ValueError: a step or reading out of range. `Cancelled`: cancelled.
+    """
+    step, theta3_step = _check(step, theta3_step, reading)
+    key = _key(leg, step, theta3_step, reading)
+    with _memory_lock:
+        hit = _memory.get(key)
+    if hit is None and disk_cache:
+        hit = _load(key)
+    if hit is not None:
+        if progress is not None:
+            progress(1.0)
+        return hit  # type: ignore[return-value]
+    began = time.perf_counter()
+    tick = _Ticker(progress, cancel)
+    tick(0.0)
+    share = 1.0 if reading == "theta3" else 0.6
+    idx, theta, at_zero = _free_level(leg, step, theta3_step, _levels(leg, step), tick, 0.0, share)
+    points = idx * step
+    if reading == "theta3":
+        fixed = at_zero
+    else:
+        fixed = np.empty(len(points), dtype=bool)
+        chunks = range(0, len(points), _CHUNK // 16)  # (2, count, chunk) arrays per batch
+        for i, start_ in enumerate(chunks):
+            tick.span(share + (1 - share) * i / len(chunks), share + (1 - share) * (i + 1) / len(chunks))
+            sl = slice(start_, start_ + _CHUNK // 16)
+            fixed[sl] = _search_channel3(leg, points[sl], theta3_step, tick)
+    ws = Workspace(
+        reading=reading,
+        step=step,
+        theta3_step=theta3_step,
+        index_free=idx.astype(np.int32),
+        points_free=points,
+        theta3_free=theta,
+        fixed=fixed,
+        digest=_digest(leg),
+        elapsed_s=time.perf_counter() - began,
+    )
+    with _memory_lock:
+        _memory[key] = ws
+    if disk_cache:
+        _store(key, ws)
+    tick.span(1.0, 1.0)
+    return ws
+
+
+def _check(step: float, theta3_step: float, reading: str) -> tuple[float, float]:
+    step, theta3_step = float(step), float(theta3_step)
+    if not (math.isfinite(step) and step > 0.0):
+        raise ValueError(f"step must be a finite number > 0, got {step}")
+    if not (math.isfinite(theta3_step) and 0.0 < theta3_step <= math.pi):
+        raise ValueError(f"theta3_step must be in (0, pi] rad, got {theta3_step}")
+    if reading not in READINGS:
+        raise ValueError(f"reading must be one of {', '.join(READINGS)}, got {reading!r}")
+    return step, theta3_step
+
+
+def convergence(
+    leg: Leg,
+    *,
+    step: float = 1e-3,
+    theta3_step: float = DEFAULT_THETA3_STEP,
+    reading: Reading = "theta3",
+    tolerance: float = 0.01,
+    progress: Callable[[float], None] | None = None,
+    cancel: CancelLike = None,
+    disk_cache: bool = False,
+) -> Convergence:
+    """The workspace at `step` and at `step / 2` (the finer one reuses the coarser one).
+
+    Example:
+        >>> c = convergence(Leg(), step=2e-3)
+        >>> c.fine.step, abs(c.change_free) < 0.01
+        (0.001, True)
+    """
+    coarse_share = 1.0 / 9.0
+    sub = (lambda f: progress(f * coarse_share)) if progress else None
+    coarse = compute(
+        leg, step=step, theta3_step=theta3_step, reading=reading, progress=sub, cancel=cancel,
+        disk_cache=disk_cache,
+    )
+    sub = (lambda f: progress(coarse_share + f * (1 - coarse_share))) if progress else None
+    fine = compute(
+        leg, step=step / 2.0, theta3_step=theta3_step, reading=reading, progress=sub, cancel=cancel,
+        disk_cache=disk_cache,
+    )
+    return Convergence(coarse=coarse, fine=fine, tolerance=tolerance)
+
+
+# ---------------------------------------------------------------------------------- cache
+def cache_dir() -> Path:
+    """Where `disk_cache=True` keeps results: `$XDG_CACHE_HOME/antleg` (default `~/.cache/antleg`)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "antleg"
+
+
+def clear_cache() -> None:
+    """Forget every result held in memory (files on disk stay)."""
+    with _memory_lock:
+        _memory.clear()
+
+
+def _cache_file(key: tuple) -> Path:
+    fmt, digest, step, theta3_step, reading = key
+    name = f"workspace-v{fmt}-{digest}-{step:.6g}m-{math.degrees(theta3_step):.6g}deg-{reading}.npz"
+    return cache_dir() / name
+
+
+def _store(key: tuple, ws: Workspace) -> None:
+    path = _cache_file(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".{os.getpid()}.{threading.get_ident()}.tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, index_free=ws.index_free, theta3_free=ws.theta3_free, fixed=ws.fixed)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a cache that cannot be written is only a slower next start
+
+
+def _load(key: tuple) -> Workspace | None:
+    path = _cache_file(key)
+    try:
+        with np.load(path) as data:
+            idx, theta, fixed = data["index_free"], data["theta3_free"], data["fixed"]
+    except (OSError, KeyError, ValueError):
+        return None
+    fmt, digest, step, theta3_step, reading = key
+    ws = Workspace(
+        reading=reading, step=step, theta3_step=theta3_step, index_free=idx.astype(np.int32),
+        points_free=idx * step, theta3_free=theta, fixed=fixed.astype(bool), digest=digest,
+    )
+    with _memory_lock:
+        _memory[key] = ws
+    return ws
+
+
+# ---------------------------------------------------------------------------------- display
+def slice_at(ws: Workspace, leg: Leg, theta3: float) -> Array:
+    """The points of the free cloud reachable at this θ3 (rad): (K, 3) m.
+
+    One vectorised IK over the cloud (a few ms for the default 1 mm cloud); every foot
+    reachable at θ3 is in V_free, so nothing outside the cloud is missed.
+
+    Example:
+        >>> ws = compute(Leg(), step=2e-3)
+        >>> len(slice_at(ws, Leg(), 0.0)) == int(ws.fixed.sum())
+        True
+    """
+    if len(ws.points_free) == 0:
+        return ws.points_free
+    return ws.points_free[leg.ik(ws.points_free, float(theta3)).reachable]
+
+
+def _colour_limit(theta3: Array, limit: float | None) -> float:
+    if limit is None:
+        limit = float(np.max(np.abs(theta3))) if len(theta3) else 0.0
+    return max(float(limit), 1e-9)
+
+
+def theta3_colours(
+    theta3: npt.ArrayLike, *, limit: float | None = None, cmap: str = DEFAULT_CMAP
+) -> npt.NDArray[np.uint8]:
+    """RGB colours (N, 3) uint8 for θ3 values (rad), −limit..+limit across the colour map.
+
+    `limit` defaults to the largest |θ3| given; pass the same to `legend`.
+
+    Example:
+        >>> theta3_colours([-1.0, 0.0, 1.0]).shape
+        (3, 3)
+    """
+    from cmap import Colormap
+
+    t = np.asarray(theta3, dtype=float).reshape(-1)
+    lim = _colour_limit(t, limit)
+    x = 0.5 + 0.5 * np.clip(t / lim, -1.0, 1.0)
+    rgba = Colormap(cmap)(x)
+    return np.round(np.asarray(rgba)[:, :3] * 255.0).astype(np.uint8)
+
+
+def legend(
+    limit: float, *, samples: int = 64, ticks: int = 5, cmap: str = DEFAULT_CMAP
+) -> Legend:
+    """The colour bar for `theta3_colours(..., limit=limit)`: samples and degree labels.
+
+    Example:
+        >>> lg = legend(math.radians(40))
+        >>> lg.tick_labels
+        ('-40°', '-20°', '0°', '20°', '40°')
+    """
+    lim = max(float(limit), 1e-9)
+    values = np.linspace(-lim, lim, samples)
+    tick_values = np.linspace(-lim, lim, ticks)
+    labels = tuple(f"{_plain(math.degrees(v))}°" for v in tick_values)
+    return Legend(
+        title="theta3 (leg-plane roll) reaching the point, nearest zero",
+        values_rad=values,
+        colours=theta3_colours(values, limit=lim, cmap=cmap),
+        tick_values_rad=tick_values,
+        tick_labels=labels,
+        cmap=cmap,
+    )
+
+
+def _plain(deg: float) -> str:
+    text = f"{deg:.0f}" if abs(deg) >= 10 or deg == round(deg) else f"{deg:.1f}"
+    return "0" if text in ("-0", "-0.0") else text
+
+
+def _dense(ws: Workspace, which: str) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
+    if which not in ("free", "fixed"):
+        raise ValueError(f"which must be 'free' or 'fixed', got {which!r}")
+    idx = ws.index_free if which == "free" else ws.index_free[ws.fixed]
+    if len(idx) == 0:
+        raise ValueError(f"the {which} workspace is empty")
+    lo = idx.min(axis=0).astype(np.int64) - 1  # one empty layer around: closed surfaces
+    vol = np.zeros(tuple(idx.max(axis=0) - lo + 2), dtype=bool)
+    vol[tuple((idx - lo).T)] = True
+    return vol, lo
+
+
+def boundary_mesh(ws: Workspace, *, which: Literal["free", "fixed"] = "free") -> trimesh.Trimesh:
+    """A closed boundary surface of the free (or fixed) set by marching cubes (metres).
+
+    The surface passes half-way between grid points in and out, so its enclosed volume is
+    close to the counted volume.
+    """
+    import trimesh
+    from skimage import measure
+
+    vol, lo = _dense(ws, which)
+    verts, faces, normals, _ = measure.marching_cubes(
+        vol.astype(np.float32), level=0.5, spacing=(ws.step,) * 3
+    )
+    return trimesh.Trimesh(
+        vertices=verts + lo * ws.step, faces=faces, vertex_normals=normals, process=False
+    )
+
+
+def export_ply(
+    ws: Workspace,
+    path: str | Path,
+    *,
+    which: Literal["free", "fixed"] = "free",
+    limit: float | None = None,
+    cmap: str = DEFAULT_CMAP,
+) -> Path:
+    """Write a cloud as a PLY point cloud (metres) with colours; returns the path.
+
+    "free" is coloured by the θ3 that reaches each point, "fixed" likewise (θ3 = 0 in the
+    default reading). Raises `OSError` when the file cannot be written.
+    """
+    import trimesh
+
+    if which not in ("free", "fixed"):
+        raise ValueError(f"which must be 'free' or 'fixed', got {which!r}")
+    sel = np.ones(len(ws.points_free), dtype=bool) if which == "free" else ws.fixed
+    points, theta3 = ws.points_free[sel], ws.theta3_free[sel]
+    rgb = theta3_colours(theta3, limit=_colour_limit(ws.theta3_free, limit), cmap=cmap)
+    rgba = np.concatenate([rgb, np.full((len(rgb), 1), 255, dtype=np.uint8)], axis=1)
+    cloud = trimesh.PointCloud(points, colors=rgba)
+    out = Path(path)
+    out.write_bytes(cloud.export(file_type="ply"))
+    return out
+
+
+# ---------------------------------------------------------------------------------- background
+class Job:
+    """`compute` in a background thread; `start` creates and starts one.
+
+    `fraction` follows the progress; `cancel()` stops it (the result is then `Cancelled`);
+    `on_done(job)` runs in the worker thread when it ends, however it ends.
+    """
+
+    def __init__(
+        self,
+        leg: Leg,
+        *,
+        step: float = 1e-3,
+        theta3_step: float = DEFAULT_THETA3_STEP,
+        reading: Reading = "theta3",
+        progress: Callable[[float], None] | None = None,
+        on_done: Callable[[Job], None] | None = None,
+        disk_cache: bool = True,
+    ) -> None:
+        _check(step, theta3_step, reading)
+        self.fraction = 0.0
+        self._leg = leg
+        self._kwargs = {"step": step, "theta3_step": theta3_step, "reading": reading, "disk_cache": disk_cache}
+        self._progress = progress
+        self._on_done = on_done
+        self._cancel = threading.Event()
+        self._done = threading.Event()
+        self._result: Workspace | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="antleg-workspace", daemon=True)
+
+    def start(self) -> Job:
+        """Start the thread; returns self."""
+        self._thread.start()
+        return self
+
+    def _report(self, fraction: float) -> None:
+        self.fraction = fraction
+        if self._progress is not None:
+            self._progress(fraction)
+
+    def _run(self) -> None:
+        try:
+            self._result = compute(self._leg, progress=self._report, cancel=self._cancel, **self._kwargs)
+        except BaseException as exc:  # handed to result(): a worker thread has nobody else to tell
+            self._error = exc
+        finally:
+            self._done.set()
+            if self._on_done is not None:
+                self._on_done(self)
+
+    def cancel(self) -> None:
+        """Ask the computation to stop at its next check (within a few tens of ms)."""
+        self._cancel.set()
+
+    @property
+    def cancelled(self) -> bool:
+        """True once `cancel()` was called."""
+        return self._cancel.is_set()
+
+    def done(self) -> bool:
+        """True once the computation ended (result, error or cancelled)."""
+        return self._done.is_set()
+
+    def result(self, timeout: float | None = None) -> Workspace:
+        """Wait for the result; re-raises the computation's error (`Cancelled` when cancelled).
+
+        Raises:
+            TimeoutError: not done within `timeout` seconds.
+        """
+        if not self._done.wait(timeout):
+            raise TimeoutError("workspace computation still running")
+        if self._error is not None:
+            raise self._error
+        assert self._result is not None
+        return self._result
+
+
+def start(
+    leg: Leg,
+    *,
+    step: float = 1e-3,
+    theta3_step: float = DEFAULT_THETA3_STEP,
+    reading: Reading = "theta3",
+    progress: Callable[[float], None] | None = None,
+    on_done: Callable[[Job], None] | None = None,
+    disk_cache: bool = True,
+) -> Job:
+    """Compute the workspace in a background thread and return the running `Job`.
+
+    Example:
+        >>> job = start(Leg(), step=2e-3, disk_cache=False)
+        >>> round(job.result(timeout=60).v_free_mm3, -2)
+        23400.0
+    """
+    return Job(
+        leg, step=step, theta3_step=theta3_step, reading=reading, progress=progress, on_done=on_done,
+        disk_cache=disk_cache,
+    ).start()
