@@ -18,9 +18,9 @@ STROKE_DEG = float(np.degrees(LEG.stroke[0]))
 E_Y = np.array([0.0, 1.0, 0.0])
 K, H = math.sqrt(3.0) / 2.0, 0.5
 
-inputs_in_stroke = st.lists(
-    st.floats(-STROKE_DEG, STROKE_DEG, allow_nan=False), min_size=4, max_size=4
-).map(lambda q: np.radians(q))
+inputs_in_stroke = st.lists(st.floats(-STROKE_DEG, STROKE_DEG, allow_nan=False), min_size=4, max_size=4).map(
+    lambda q: np.radians(q)
+)
 
 
 def rot(axis, angle):
@@ -106,6 +106,10 @@ def test_exactly_straight_leg_is_defined():
     assert all(math.isfinite(v) for v in j.values())
     assert j["knee"] == pytest.approx(math.pi - LEG.psi0)
     check_closes(LEG, inputs, 1e-9, axes=False)
+    # The plane taken is θ3 = 0's, the same for femur and crank, so the knee axes still agree.
+    ch = chain(LEG, j)
+    for link in ("femur", "crank", "tibia", "coupler"):
+        np.testing.assert_allclose(ch[link] @ ch["n0"], (0.0, -1.0, 0.0), atol=1e-9)
 
 
 @given(inputs_in_stroke)
@@ -152,7 +156,7 @@ def test_mimic_and_actuated_names():
     j = LEG.joint_positions(np.radians([20, -5, 12, -30]))
     for name, (source, multiplier) in MIMIC_JOINTS.items():
         assert j[name] == pytest.approx(multiplier * j[source])
-    assert ACTUATED_JOINT_NAMES == tuple(n for n in JOINT_NAMES if n not in MIMIC_JOINTS)
+    assert tuple(n for n in JOINT_NAMES if n not in MIMIC_JOINTS) == ACTUATED_JOINT_NAMES
 
 
 def test_scalar_results_are_plain_floats_and_batches_match():

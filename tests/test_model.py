@@ -36,9 +36,9 @@ from app.model import (
 
 LEG = Leg()
 STROKE_DEG = float(np.degrees(LEG.stroke[0]))
-inputs_in_stroke = st.lists(
-    st.floats(-STROKE_DEG, STROKE_DEG, allow_nan=False), min_size=4, max_size=4
-).map(lambda q: np.radians(q))
+inputs_in_stroke = st.lists(st.floats(-STROKE_DEG, STROKE_DEG, allow_nan=False), min_size=4, max_size=4).map(
+    lambda q: np.radians(q)
+)
 
 OTHER_LEG_TEXT = default_leg_path().read_text().replace("femur_mm = 25.0", "femur_mm = 32.0")
 
@@ -102,13 +102,16 @@ def test_root_frame_is_the_body_frame_and_foot_at_neutral(robot):
 @settings(max_examples=150, deadline=None)
 def test_closures_coincide_and_foot_matches_fk(robot, inputs):
     pose(robot, LEG, inputs)
+    # Within 1e-6 rad of the straight leg its plane, and so the parallelogram's axis, is
+    # barely defined (its error grows as 1/sin ψ); the points still meet there.
+    plane_defined = float(LEG.margins(inputs).leg) > 1e-6
     for loop in CLOSURES:
         a = world(robot, f"{loop}_closure_a")
         b = world(robot, f"{loop}_closure_b")
         assert np.linalg.norm(a[:3, 3] - b[:3, 3]) < 1e-9
         # Revolute cuts: the two frames' z axes both lie on the joint axis.
         angle = math.atan2(np.linalg.norm(np.cross(a[:3, 2], b[:3, 2])), float(a[:3, 2] @ b[:3, 2]))
-        assert angle < 1e-9
+        assert angle < 1e-9 or (loop == "parallelogram" and not plane_defined)
         # Not trivially at the hip centre, where every axis meets.
         assert np.linalg.norm(a[:3, 3]) > 1e-3
     np.testing.assert_allclose(world(robot, FOOT_LINK)[:3, 3], LEG.fk(inputs).foot, rtol=0, atol=1e-9)
@@ -252,7 +255,9 @@ def test_console_script_needs_out(tmp_path):
     done = subprocess.run([str(exe), "urdf"], capture_output=True, text=True, check=False)
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "--out" in done.stderr
-    done = subprocess.run([str(exe), "urdf", "--out", str(tmp_path)], capture_output=True, text=True, check=False)
+    done = subprocess.run(
+        [str(exe), "urdf", "--out", str(tmp_path)], capture_output=True, text=True, check=False
+    )
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "urdf" / "antleg.urdf").is_file()
 
@@ -323,7 +328,9 @@ def test_user_urdf_and_joint_mapping(tmp_path):
     # Mapped names, plus antleg names that the user's URDF happens to use too.
     assert dict(files.joints) == {"input_1": "hip", "knee": "Knee Joint", "input_2": "input_2"}
     cfg = files.configuration(LEG.joint_positions(np.radians([10, 20, 0, 0])))
-    assert cfg == pytest.approx({"hip": math.radians(10), "input_2": math.radians(20), "Knee Joint": cfg["Knee Joint"]})
+    assert cfg == pytest.approx(
+        {"hip": math.radians(10), "input_2": math.radians(20), "Knee Joint": cfg["Knee Joint"]}
+    )
     robot = load(files.urdf)
     robot.update_cfg(cfg)
     assert robot.cfg[robot.actuated_joint_names.index("hip")] == pytest.approx(math.radians(10))
@@ -336,8 +343,16 @@ def test_user_urdf_and_joint_mapping(tmp_path):
         ('[urdf]\npath = "cad/nope.urdf"\n', USER_URDF, "no such file"),
         ('[urdf]\npath = "cad/leg.urdf"\n', "<robot><link", "not readable XML"),
         ('[urdf]\npath = "cad/leg.urdf"\n', "<sdf/>", "not a URDF"),
-        ('[urdf]\npath = "cad/leg.urdf"\nfoot_link = "toe"\n[urdf.joints]\nknee = "elbow"\n', USER_URDF, '"elbow"'),
-        ('[urdf]\npath = "cad/leg.urdf"\nfoot_link = "toe"\n[urdf.joints]\nkneee = "hip"\n', USER_URDF, "kneee"),
+        (
+            '[urdf]\npath = "cad/leg.urdf"\nfoot_link = "toe"\n[urdf.joints]\nknee = "elbow"\n',
+            USER_URDF,
+            '"elbow"',
+        ),
+        (
+            '[urdf]\npath = "cad/leg.urdf"\nfoot_link = "toe"\n[urdf.joints]\nkneee = "hip"\n',
+            USER_URDF,
+            "kneee",
+        ),
         ('[urdf]\npath = "cad/leg.urdf"\n', USER_URDF, 'no link "foot"'),
     ],
 )

@@ -13,9 +13,8 @@ so each value below is the angle between two successive frames:
 - `femur_roll` (distal_1 → femur, about d1) and `crank_roll` (distal_4 → crank, about d2): the
   output link's roll about its own axis that turns the knee axis onto the leg-plane normal
   n ∝ d1 × d2. Measured in the distal arc's basis (w, d × w), n's angle is
-  atan2(n·(d × w), n·w); with n = d1 × d2 (unnormalised: atan2 does not care) that is
-  atan2(d2·w, det(d1, d2, w)) for the femur and atan2(−d1·w, det(d1, d2, w)) for the crank.
-  The neutral value of both is −120° for any leg (n⁰ = −e_y), so the roll is that angle + 120°.
+  atan2(n·(d × w), n·w), and n = d1 × d2 may stay unnormalised (atan2 does not care). The
+  neutral value of both is −120° for any leg (n⁰ = −e_y), so the roll is that angle + 120°.
 - `knee` (femur → tibia, about n⁰ at B1): θ4 = ψ − ψ0, ψ the angle between d1 and d2.
 
 Where the leg is straight (ψ = 180°, the paper's singularity, inside the stroke box) the leg
@@ -143,14 +142,15 @@ def _joint_values(q1: Any, q2: Any, q3: Any, q4: Any, phi0: float, psi0: float, 
     def roll(s: Any, c: Any) -> Any:
         return m.atan2(s * _COS_120 + c * _SIN_120, c * _COS_120 - s * _SIN_120)
 
-    femur_roll = roll(
-        d2[0] * w1[0] + d2[1] * w1[1] + d2[2] * w1[2],
-        nx * w1[0] + ny * w1[1] + nz * w1[2],
-    )
-    crank_roll = roll(
-        -(d1[0] * w4[0] + d1[1] * w4[1] + d1[2] * w4[2]),
-        nx * w4[0] + ny * w4[1] + nz * w4[2],
-    )
+    def along_w_and_across(d: tuple, w: tuple) -> tuple[Any, Any]:
+        # N·(d × w) and N·w: N's coordinates in the distal arc's basis (w, d × w).
+        ux = d[1] * w[2] - d[2] * w[1]
+        uy = d[2] * w[0] - d[0] * w[2]
+        uz = d[0] * w[1] - d[1] * w[0]
+        return nx * ux + ny * uy + nz * uz, nx * w[0] + ny * w[1] + nz * w[2]
+
+    femur_roll = roll(*along_w_and_across(d1, w1))
+    crank_roll = roll(*along_w_and_across(d2, w4))
     return {
         "input_1": q1,
         "input_2": q2,

@@ -120,7 +120,9 @@ def _user_urdf(spec: LegFile) -> ModelFiles:
     links = {k.get("name") for k in root.iter("link")}
     for ours, name in spec.urdf.joints.items():
         if ours not in JOINT_NAMES:
-            raise ModelError(f"{where} joints: `{ours}` is not an antleg joint (they are {', '.join(JOINT_NAMES)})")
+            raise ModelError(
+                f"{where} joints: `{ours}` is not an antleg joint (they are {', '.join(JOINT_NAMES)})"
+            )
         if name not in theirs:
             raise ModelError(f'{where} joints: {ours} = "{name}", but {path.name} has no joint "{name}"')
     if spec.urdf.foot_link not in links:

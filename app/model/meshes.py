@@ -51,7 +51,11 @@ COLOURS: dict[str, tuple[float, float, float, float]] = {
 
 LINK_COLOURS: dict[str, str] = {
     "body": "body",
-    **{f"{part}_{ch}": "sfb_f" if ch in (1, 2) else "sfb_c" for ch in (1, 2, 3, 4) for part in ("shaft", "distal")},
+    **{
+        f"{part}_{ch}": "sfb_f" if ch in (1, 2) else "sfb_c"
+        for ch in (1, 2, 3, 4)
+        for part in ("shaft", "distal")
+    },
     **dict.fromkeys(("femur", "crank", "coupler", "tibia"), "leg"),
 }
 """Every link that has a mesh → its subsystem's key in `COLOURS`."""
@@ -291,7 +295,9 @@ def _arc(radius: float, a: Array, b: Array, start: float, end: float, size: Prop
     r0, r1 = radius - 0.5 * t, radius + 0.5 * t
     profile = np.array([[r0, -0.5 * wd], [r1, -0.5 * wd], [r1, 0.5 * wd], [r0, 0.5 * wd], [r0, -0.5 * wd]])
     sweep = end - start
-    mesh = trimesh.creation.revolve(profile, angle=sweep, cap=True, sections=max(2, math.ceil(sweep / _ARC_STEP)))
+    mesh = trimesh.creation.revolve(
+        profile, angle=sweep, cap=True, sections=max(2, math.ceil(sweep / _ARC_STEP))
+    )
     # revolve sweeps from +x toward +y about +z: turn that onto (a, b, a × b), starting at `start`.
     frame = np.eye(4)
     frame[:3, :3] = np.column_stack([a, b, np.cross(a, b)])

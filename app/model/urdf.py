@@ -5,11 +5,11 @@ each side of the cut, `<loop>_closure_a` and `<loop>_closure_b`, marks where the
 meet (their z axes lie on the cut joint's axis):
 
     body ─ input_1 ─ shaft_1 ─ arc_1 ─ distal_1 ─ femur_roll ─ femur ─ knee ─ tibia ─ foot
-     │                                                           └ sfb_f_closure_a      └ parallelogram_closure_a
-     ├──── input_2 ─ shaft_2 ─ arc_2 ─ distal_2 ── sfb_f_closure_b
+     │                                     femur: sfb_f_closure_a;  tibia: parallelogram_closure_a
+     ├──── input_2 ─ shaft_2 ─ arc_2 ─ distal_2 (sfb_f_closure_b)
      ├──── input_4 ─ shaft_4 ─ arc_4 ─ distal_4 ─ crank_roll ─ crank ─ coupler_pivot ─ coupler
-     │                                                           └ sfb_c_closure_a      └ parallelogram_closure_b
-     └──── input_3 ─ shaft_3 ─ arc_3 ─ distal_3 ── sfb_c_closure_b
+     │                                     crank: sfb_c_closure_a;  coupler: parallelogram_closure_b
+     └──── input_3 ─ shaft_3 ─ arc_3 ─ distal_3 (sfb_c_closure_b)
 
 Every joint is zero in the neutral pose and every link frame then has the body frame's
 orientation, so each joint's axis is simply its neutral direction in the body frame.
@@ -105,7 +105,10 @@ def _joints(leg: Leg, dr: Drawing) -> list[_Joint]:
         )
         for ch in (1, 2, 3, 4)
     ]
-    joints += [_Joint(f"arc_{ch}", "continuous", f"shaft_{ch}", f"distal_{ch}", zero, dr.axes[ch]) for ch in (1, 2, 3, 4)]
+    joints += [
+        _Joint(f"arc_{ch}", "continuous", f"shaft_{ch}", f"distal_{ch}", zero, dr.axes[ch])
+        for ch in (1, 2, 3, 4)
+    ]
     joints += [
         _Joint("femur_roll", "continuous", "distal_1", "femur", zero, dr.d1),
         _Joint("crank_roll", "continuous", "distal_4", "crank", zero, dr.d2),
@@ -134,8 +137,12 @@ def _joints(leg: Leg, dr: Drawing) -> list[_Joint]:
         ("parallelogram_closure_a", "tibia", leg.crank * dr.d2, along_n),
         ("parallelogram_closure_b", "coupler", leg.femur * dr.d1, along_n),
     ]
-    joints += [_Joint(f"{name}_joint", "fixed", parent, name, xyz, rpy=rpy) for name, parent, xyz, rpy in cuts]
-    joints.append(_Joint(f"{FOOT_LINK}_joint", "fixed", "tibia", FOOT_LINK, origins["foot"] - origins["tibia"]))
+    joints += [
+        _Joint(f"{name}_joint", "fixed", parent, name, xyz, rpy=rpy) for name, parent, xyz, rpy in cuts
+    ]
+    joints.append(
+        _Joint(f"{FOOT_LINK}_joint", "fixed", "tibia", FOOT_LINK, origins["foot"] - origins["tibia"])
+    )
     return joints
 
 

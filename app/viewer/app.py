@@ -22,6 +22,7 @@ from app.viewer.panels.demos import DemoPanel
 from app.viewer.panels.hardware import HardwarePanel
 from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
 from app.viewer.panels.readouts import ReadoutPanel
+from app.viewer.panels.workspace import WorkspacePanel
 from app.viewer.scene import MM, LegScene
 
 __all__ = ["LegApp"]
@@ -37,6 +38,7 @@ class LegApp:
         model: ModelFiles,
         *,
         policy: Policy = "manual",
+        compute_workspace: bool = True,
     ) -> None:
         self.server = server
         self.leg = leg
@@ -56,6 +58,7 @@ class LegApp:
         self.servos = ServoPanel(server, self.controller, leg)
         self.theta3 = Theta3Panel(server, self.controller)
         self.readouts = ReadoutPanel(server)
+        self.workspace = WorkspacePanel(server, self.controller, compute_now=compute_workspace)
         self.demos = DemoPanel(server, self.controller)
         self.hardware = HardwarePanel(server, self.controller, on_leg_changed=self._leg_changed)
         self._stop = threading.Event()
@@ -77,6 +80,7 @@ class LegApp:
             self.theta3.show(pose)
             self.readouts.show(pose)
             self.demos.show(pose)
+            self.workspace.show(pose)
         # Last, outside the GUI batch: the bridge only takes the newest command and returns.
         self.hardware.show(pose)
 
@@ -101,6 +105,7 @@ class LegApp:
 
     def close(self) -> None:
         """Stop the app's threads, the bridge and the server."""
+        self.workspace.close()
         self.demos.close()
         self.hardware.close()
         self.server.stop()

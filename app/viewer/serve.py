@@ -20,6 +20,7 @@ def start(
     policy: Policy = "manual",
     serial: str | None = None,
     protocol: str = "native",
+    compute_workspace: bool = True,
 ) -> LegApp:
     """Build the app on a new server and return it (already serving).
 
@@ -28,7 +29,7 @@ def start(
     """
     model = resolve_urdf(leg.spec)
     server = viser.ViserServer(host=host, port=port, verbose=False)
-    app = LegApp(server, leg, model, policy=policy)
+    app = LegApp(server, leg, model, policy=policy, compute_workspace=compute_workspace)
     if serial is not None:
         try:
             app.connect_hardware(serial, protocol=protocol)

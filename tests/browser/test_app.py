@@ -23,7 +23,7 @@ pytestmark = pytest.mark.browser
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    leg_app = start(Leg(), host="127.0.0.1", port=0)
+    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=False)
     yield leg_app
     leg_app.close()
 
