@@ -90,6 +90,7 @@ __all__ = [
     "clear_cache",
     "compute",
     "convergence",
+    "default_theta3_step",
     "export_ply",
     "legend",
     "slice_at",
@@ -110,7 +111,8 @@ READINGS: dict[str, str] = {
 }
 """The two readings of "θ3 held fixed", with a one-line description each."""
 DEFAULT_THETA3_STEP = math.radians(10.0)
-"""Largest θ3 sample spacing of the scan (narrow windows in between are refined)."""
+"""Largest θ3 sample spacing of the scan (narrow windows in between are refined); see
+`default_theta3_step` for small strokes."""
 LIPSCHITZ = 2.0
 """Assumed bound on |dq_i/dθ3| at a fixed foot (measured ≤ 1.41 inside the default strokes)."""
 DEFAULT_CMAP = "crameri:vik"
@@ -298,17 +300,54 @@ def _lateral(leg: Leg, p: Array) -> tuple[Array, npt.NDArray[np.bool_]]:
     return np.arcsin(np.sqrt(np.clip(s2, 0.0, 1.0))), ok
 
 
-def _arc_samples(a: Array, theta3_step: float) -> tuple[int, Array]:
-    """Samples per arc and their spacing per point: arc [a, π − a] split at most `theta3_step`."""
-    count = math.ceil(math.pi / theta3_step) + 1
-    spacing = np.maximum(math.pi - 2.0 * a - 2.0 * _EDGE, 0.0) / (count - 1)
-    return count, spacing
+@dataclasses.dataclass(frozen=True)
+class _Arcs:
+    """Per point, the θ3 arcs to scan: row 0 runs from its end nearest zero upward (θ3 ≥ 0 side
+    or the whole range), row 1 downward; `clip` bounds the refinement around a sample."""
+
+    start: Array  # (2, n) first sample
+    spacing: Array  # (2, n) signed spacing, away from zero
+    valid: npt.NDArray[np.bool_]  # (2, n) the arc is not empty
+    clip_lo: Array  # (2, n)
+    clip_hi: Array  # (2, n)
+    count: int
+
+    def sample(self, k: int | Array) -> Array:
+        return self.start + k * self.spacing
+
+    def take(self, keep: npt.NDArray[np.bool_] | npt.NDArray[np.intp]) -> _Arcs:
+        return _Arcs(
+            self.start[:, keep],
+            self.spacing[:, keep],
+            self.valid[:, keep],
+            self.clip_lo[:, keep],
+            self.clip_hi[:, keep],
+            self.count,
+        )
 
 
-_SIDES = np.array([[1.0], [-1.0]])
+def _arcs(a: Array, theta3_range: tuple[float, float], theta3_step: float) -> _Arcs:
+    """The lateral arcs [a, π − a] and [−π + a, −a], cut to the range θ3 takes over the strokes."""
+    lo, hi = theta3_range
+    whole = hi - lo >= 2.0 * math.pi  # no θ3 range known: the whole circle
+    count = math.ceil(min(math.pi, hi - lo) / theta3_step) + 1
+    p_lo, p_hi = np.maximum(a, lo), np.minimum(math.pi - a, hi)
+    n_hi, n_lo = np.minimum(-a, hi), np.maximum(a - math.pi, lo)
+    start = np.stack([p_lo + _EDGE, n_hi - _EDGE])
+    span = np.stack([p_hi - p_lo, n_hi - n_lo]) - 2.0 * _EDGE
+    valid = span >= 0.0
+    spacing = np.stack([1.0, -1.0])[:, None] * np.maximum(span, 0.0) / (count - 1)
+    # Where a = 0 the two arcs meet at zero (and at ±π): a window may straddle them.
+    joined = a == 0.0
+    big = 4.0 * math.pi
+    clip_lo = np.where(joined, -big if whole else lo, np.stack([p_lo, n_lo]) + _EDGE)
+    clip_hi = np.where(joined, big if whole else hi, np.stack([p_hi, n_hi]) - _EDGE)
+    return _Arcs(start, spacing, valid, clip_lo, clip_hi, count)
 
 
-def _search_free(leg: Leg, p: Array, theta3_step: float, tick: _Ticker) -> tuple[Array, npt.NDArray[np.bool_]]:
+def _search_free(
+    leg: Leg, p: Array, theta3_range: tuple[float, float], theta3_step: float, tick: _Ticker
+) -> tuple[Array, npt.NDArray[np.bool_]]:
     """For each point, the feasible θ3 nearest zero (NaN where none) and reachability at θ3 = 0."""
     n = len(p)
     theta = np.full(n, np.nan)
@@ -316,33 +355,37 @@ def _search_free(leg: Leg, p: Array, theta3_step: float, tick: _Ticker) -> tuple
     theta[at_zero] = 0.0
     a, ok = _lateral(leg, p)
     todo = np.flatnonzero(~at_zero & ok)
-    count, spacing = _arc_samples(a[todo], theta3_step)
-    pu, au, du = p[todo], a[todo], spacing
+    arcs = _arcs(a[todo], theta3_range, theta3_step)
+    pu = p[todo]
     best_m = np.full(len(todo), -np.inf)
     best_t = np.zeros(len(todo))
+    best_side = np.zeros(len(todo), dtype=np.intp)
     brackets: list[tuple[npt.NDArray[np.intp], Array, Array]] = []
-    for k in range(count):
+    for k in range(arcs.count):
         if len(todo) == 0:
             break
-        tick(0.8 * k / count)
-        t = _SIDES * (au + _EDGE + k * du)  # (2, n): +θ and −θ at the same |θ|
+        tick(0.8 * k / arcs.count)
+        t = arcs.sample(k)  # (2, n): one sample on each arc, at about the same |θ3|
         sol = leg.ik(pu, t)
-        m = _margin(leg, sol.inputs)
+        reach = sol.reachable & arcs.valid
+        m = np.where(arcs.valid, _margin(leg, sol.inputs), -np.inf)
         side = np.argmax(m, axis=0)
         lane = np.arange(len(todo))
         better = m[side, lane] > best_m
         best_m = np.where(better, m[side, lane], best_m)
         best_t = np.where(better, t[side, lane], best_t)
-        hit = sol.reachable.any(axis=0)
+        best_side = np.where(better, side, best_side)
+        hit = reach.any(axis=0)
         if not hit.any():
             continue
         for s in range(2):
-            sel = sol.reachable[s]
+            sel = reach[s]
             # The sample one spacing nearer zero did not reach the point: bisect in between.
-            lo = t[s, sel] - _SIDES[s, 0] * du[sel] if k > 0 else t[s, sel]
+            lo = t[s, sel] - arcs.spacing[s, sel] if k > 0 else t[s, sel]
             brackets.append((todo[sel], lo, t[s, sel]))
         keep = ~hit
-        todo, pu, au, du, best_m, best_t = (x[keep] for x in (todo, pu, au, du, best_m, best_t))
+        todo, pu, best_m, best_t, best_side = (x[keep] for x in (todo, pu, best_m, best_t, best_side))
+        arcs = arcs.take(keep)
     if brackets:
         idx = np.concatenate([b[0] for b in brackets])
         lo = np.concatenate([b[1] for b in brackets])
@@ -350,25 +393,28 @@ def _search_free(leg: Leg, p: Array, theta3_step: float, tick: _Ticker) -> tuple
         hi = _bisect_reachable(leg, p[idx], lo, hi, _BISECT_FREE)
         _keep_nearest_zero(theta, idx, hi)
     tick(0.85)
-    # Narrow windows between samples: refine around the best sample where m might reach 0.
-    # The window's peak lies within half a spacing of some sample, so that sample is within
-    # LIPSCHITZ · spacing / 2 of the peak's margin.
+    # Narrow windows between samples. The window's peak lies within half a spacing of some
+    # sample, whose margin is then at least −LIPSCHITZ · spacing / 2.
+    lane = np.arange(len(todo))
+    du = np.abs(arcs.spacing[best_side, lane])
     cand = best_m > -0.5 * LIPSCHITZ * du
     if cand.any():
-        idx, tc, dc, ac = todo[cand], best_t[cand], du[cand], au[cand]
-        sign = np.where(tc < 0.0, -1.0, 1.0)
-        lo_arc, hi_arc = ac + _EDGE, math.pi - ac - _EDGE
-        x0 = sign * np.clip(np.abs(tc) - dc, lo_arc, hi_arc)
-        x1 = sign * np.clip(np.abs(tc) + dc, lo_arc, hi_arc)
+        cols = np.flatnonzero(cand)
+        idx, tc, dc, sc = todo[cols], best_t[cols], du[cols], best_side[cols]
+        c_lo, c_hi = arcs.clip_lo[sc, cols], arcs.clip_hi[sc, cols]
+        x0 = np.clip(tc - dc, c_lo, c_hi)
+        x1 = np.clip(tc + dc, c_lo, c_hi)
         found = _golden_reach(leg, p[idx], x0, x1)
         got = ~np.isnan(found)
         if got.any():
-            # Every sample missed these points, so the one just nearer zero bounds the window.
-            f, a_f, d_f = found[got], ac[got], dc[got]
-            k_below = np.floor((np.abs(f) - a_f - _EDGE) / np.maximum(d_f, 1e-300))
-            lo = np.sign(f) * (a_f + _EDGE + np.maximum(k_below, 0.0) * d_f)
-            hi = _bisect_reachable(leg, p[idx[got]], lo, f, _BISECT_FREE)
-            theta[idx[got]] = hi
+            # Every sample missed these points: the one nearer zero than the hit bounds the window.
+            f, cols = found[got], cols[got]
+            # The hit's own arc: row 0 where it lies on the upward side of that row's start.
+            sides = np.where((f >= arcs.start[0, cols]) | ~arcs.valid[1, cols], 0, 1)
+            start, spacing = arcs.start[sides, cols], arcs.spacing[sides, cols]
+            steps = np.floor((f - start) / np.where(spacing == 0.0, np.inf, spacing))
+            lo = start + np.clip(steps, 0.0, arcs.count - 1) * spacing
+            theta[idx[got]] = _bisect_reachable(leg, p[idx[got]], lo, f, _BISECT_FREE)
     tick(1.0)
     return theta, at_zero
 
@@ -402,7 +448,10 @@ def _golden(f: Callable[[Array], Array], x0: Array, x1: Array, steps: int) -> tu
         left = fc > fd
         x1 = np.where(left, d, x1)
         x0 = np.where(left, x0, c)
-        c, d = np.where(left, x1 - _GOLDEN_RATIO * (x1 - x0), d), np.where(left, c, x0 + _GOLDEN_RATIO * (x1 - x0))
+        c, d = (
+            np.where(left, x1 - _GOLDEN_RATIO * (x1 - x0), d),
+            np.where(left, c, x0 + _GOLDEN_RATIO * (x1 - x0)),
+        )
         x = np.where(left, c, d)
         fx = f(x)
         fc, fd = np.where(left, fx, fd), np.where(left, fc, fx)
@@ -415,52 +464,55 @@ def _golden_reach(leg: Leg, p: Array, x0: Array, x1: Array) -> Array:
     """A θ3 in [x0, x1] that reaches p, found by maximising the stroke margin; NaN where none."""
     xs, fs = _golden(lambda t: _margin(leg, leg.ik(p, t).inputs), x0, x1, _GOLDEN)
     best = np.argmax(fs, axis=0)
-    lane = np.arange(len(p))
-    t = xs[best, lane]
+    t = xs[best, np.arange(len(p))]
     return np.where(leg.ik(p, t).reachable, t, np.nan)
 
 
-def _search_channel3(leg: Leg, p: Array, theta3_step: float, tick: _Ticker) -> npt.NDArray[np.bool_]:
+def _search_channel3(
+    leg: Leg, p: Array, theta3_range: tuple[float, float], theta3_step: float, tick: _Ticker
+) -> npt.NDArray[np.bool_]:
     """True where some θ3 puts channel 3 at neutral and reaches the point."""
     n = len(p)
     a, ok = _lateral(leg, p)
-    count, du = _arc_samples(a, theta3_step)
-    k = np.arange(count)
-    # (2, count, n): both arcs, samples along each, points.
-    t = _SIDES[:, :, None] * (a + _EDGE + k[:, None] * du)[None]
+    arcs = _arcs(a, theta3_range, theta3_step)
+    k = np.arange(arcs.count)[None, :, None]
+    t = arcs.start[:, None, :] + k * arcs.spacing[:, None, :]  # (2, count, n)
     sol = leg.ik(p, t)
-    q3 = sol.inputs[..., 2]
-    m = _margin(leg, sol.inputs)
+    valid = (arcs.valid & ok)[:, None, :]
+    q3 = np.where(valid, sol.inputs[..., 2], np.nan)
+    m = np.where(valid, _margin(leg, sol.inputs), -np.inf)
+    du = np.abs(arcs.spacing)[:, None, :]
     tick(0.5)
-    bound = LIPSCHITZ * du  # m and q3 change by at most this per spacing
+    bound = LIPSCHITZ * du  # q3 and m change by at most this per spacing
     lo_list: list[Array] = []
     hi_list: list[Array] = []
     idx_list: list[npt.NDArray[np.intp]] = []
-    # Sign changes of q3 between neighbours whose margins allow a reachable point in between.
+    # Sign changes of q3 between neighbours whose margins leave room for a reachable root.
     q_lo, q_hi = q3[:, :-1], q3[:, 1:]
-    room = 0.5 * (m[:, :-1] + m[:, 1:]) + 0.5 * bound >= 0.0
-    change = (np.sign(q_lo) != np.sign(q_hi)) & np.isfinite(q_lo) & np.isfinite(q_hi) & room & ok
+    room = 0.5 * (m[:, :-1] + m[:, 1:]) + 0.5 * bound[:, :1] >= 0.0
+    change = (np.sign(q_lo) != np.sign(q_hi)) & np.isfinite(q_lo) & np.isfinite(q_hi) & room
     s_, k_, i_ = np.nonzero(change)
     lo_list.append(t[s_, k_, i_])
     hi_list.append(t[s_, k_ + 1, i_])
     idx_list.append(i_)
     # Local extrema of q3 that come near zero without a sign change: two close roots may hide.
     mid = q3[:, 1:-1]
-    near = (
-        (np.abs(mid) < bound)
-        & (np.abs(mid) <= np.abs(q3[:, :-2]))
-        & (np.abs(mid) <= np.abs(q3[:, 2:]))
-        & (np.sign(q3[:, :-2]) == np.sign(mid))
-        & (np.sign(q3[:, 2:]) == np.sign(mid))
-        & (m[:, 1:-1] + bound >= 0.0)
-        & ok
-    )
+    with np.errstate(invalid="ignore"):
+        near = (
+            (np.abs(mid) < bound[:, :1])
+            & (np.abs(mid) <= np.abs(q3[:, :-2]))
+            & (np.abs(mid) <= np.abs(q3[:, 2:]))
+            & (np.sign(q3[:, :-2]) == np.sign(mid))
+            & (np.sign(q3[:, 2:]) == np.sign(mid))
+            & (m[:, 1:-1] + bound[:, :1] >= 0.0)
+        )
     s_, k_, i_ = np.nonzero(near)
     if len(i_):
         sgn = np.sign(q3[s_, k_ + 1, i_])
-        x0, x1 = t[s_, k_, i_], t[s_, k_ + 2, i_]
         pp = p[i_]
-        xs, fs = _golden(lambda th: -sgn * leg.ik(pp, th).inputs[..., 2], x0, x1, _GOLDEN)
+        xs, fs = _golden(
+            lambda th: -sgn * leg.ik(pp, th).inputs[..., 2], t[s_, k_, i_], t[s_, k_ + 2, i_], _GOLDEN
+        )
         best = np.argmax(np.nan_to_num(fs, nan=-np.inf), axis=0)
         lane = np.arange(len(i_))
         crossed = fs[best, lane] >= 0.0
@@ -493,16 +545,38 @@ _CUBE27 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (
 _CUBE27_FINE = _CUBE27 + 1  # the 27 fine points of one coarse cell, from its lower corner
 
 
-def _cover(leg: Leg) -> tuple[Array, float]:
-    """Sample feet over the stroke box and the radius around them that holds every reachable foot."""
+@dataclasses.dataclass(frozen=True)
+class _Cover:
+    """Feet sampled over the stroke box, and what they bound."""
+
+    feet: Array
+    """(S, 3) sample feet."""
+    radius: float
+    """Every reachable foot lies within this of a sample foot (m)."""
+    theta3_range: tuple[float, float]
+    """Every reachable configuration has θ3 in this range; (−π, π) widened to 4π when unknown."""
+
+
+def _cover(leg: Leg) -> _Cover:
+    """Sample feet over the stroke box: the radius that holds every reachable foot, θ3's range."""
     n = _COVER_SAMPLES
     grids = np.meshgrid(*[np.linspace(-s, s, n) for s in leg.stroke], indexing="ij")
     q = np.stack(grids, axis=-1).reshape(-1, 4)
-    feet = leg.fk(q).foot
-    jac = leg.jacobian(q[:: max(1, len(q) // 4096)])
-    j_max = 1.25 * float(np.max(np.linalg.norm(jac, ord=2, axis=(-2, -1))))
-    half_diagonal = float(np.sqrt(np.sum((leg.stroke / (n - 1)) ** 2)))
-    return feet, j_max * half_diagonal
+    st = leg.fk(q)
+    half_cell = leg.stroke / (n - 1)
+    half_diagonal = float(np.sqrt(np.sum(half_cell**2)))
+    sub = q[:: max(1, len(q) // 4096)]
+    j_max = 1.25 * float(np.max(np.linalg.norm(leg.jacobian(sub), ord=2, axis=(-2, -1))))
+    # θ3 between samples: bound its gradient the same way (by central differences).
+    eye = np.eye(4) * 1e-6
+    grad = np.stack([(leg.fk(sub + e).theta3 - leg.fk(sub - e).theta3) / 2e-6 for e in eye], axis=-1)
+    grad = np.where(np.abs(grad) > math.pi / 1e-6, 0.0, grad)  # a wrap at ±π is no gradient
+    g_max = 1.25 * float(np.max(np.linalg.norm(grad, axis=-1)))
+    lo = float(np.min(st.theta3)) - g_max * half_diagonal
+    hi = float(np.max(st.theta3)) + g_max * half_diagonal
+    if hi - lo >= 1.5 * math.pi or not (math.isfinite(lo) and math.isfinite(hi)):
+        lo, hi = -2.0 * math.pi, 2.0 * math.pi  # near the straight leg θ3 takes any value
+    return _Cover(st.foot, j_max * half_diagonal, (lo, hi))
 
 
 def _unique_rows(idx: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
@@ -518,12 +592,12 @@ def _unique_rows(idx: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     return np.argwhere(mask) + lo
 
 
-def _base_candidates(leg: Leg, step: float, feet: Array, radius: float) -> npt.NDArray[np.int64]:
+def _base_candidates(step: float, cover: _Cover) -> npt.NDArray[np.int64]:
     """Grid indices at `step` that may be reachable: in or next to a cover cell holding a sample."""
-    cell = max(radius, step)
-    marked = _unique_rows(np.floor(feet / cell).astype(np.int64))
+    cell = max(cover.radius, step)
+    marked = _unique_rows(np.floor(cover.feet / cell).astype(np.int64))
     marked = _unique_rows((marked[:, None, :] + _CUBE27[None]).reshape(-1, 3))
-    # Every grid point whose cover cell is marked.
+    # Every grid point of every marked cell.
     per = math.ceil(cell / step) + 1
     offsets = np.stack(np.meshgrid(*[np.arange(per + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
     if len(marked) * len(offsets) > MAX_GRID_POINTS:
@@ -559,6 +633,20 @@ def _key(leg: Leg, step: float, theta3_step: float, what: str) -> tuple:
     return (_FORMAT, _digest(leg), float(f"{step:.9g}"), float(f"{theta3_step:.9g}"), what)
 
 
+def _cached(key: tuple, make: Callable[[], object]) -> object:
+    with _memory_lock:
+        hit = _memory.get(key)
+    if hit is None:
+        hit = make()
+        with _memory_lock:
+            _memory[key] = hit
+    return hit
+
+
+def _cover_of(leg: Leg) -> _Cover:
+    return _cached((_FORMAT, _digest(leg), "cover"), lambda: _cover(leg))  # type: ignore[return-value]
+
+
 def _free_level(
     leg: Leg, step: float, theta3_step: float, levels: int, tick: _Ticker, lo: float, hi: float
 ) -> tuple[npt.NDArray[np.int64], Array, npt.NDArray[np.bool_]]:
@@ -568,22 +656,24 @@ def _free_level(
         hit = _memory.get(key)
     if hit is not None:
         return hit  # type: ignore[return-value]
+    cover = _cover_of(leg)
     if levels > 0:
-        # Coarser levels cost about an eighth each: give them that share of the progress bar.
+        # Each coarser level costs about an eighth: give it that share of the progress bar.
         split = lo + (hi - lo) / 8.0
         coarse_idx, _, _ = _free_level(leg, 2.0 * step, theta3_step, levels - 1, tick, lo, split)
         candidates = _refined_candidates(coarse_idx)
         lo = split
     else:
-        feet, radius = _cover(leg)
-        candidates = _base_candidates(leg, step, feet, radius)
+        candidates = _base_candidates(step, cover)
     theta = np.empty(len(candidates))
     at_zero = np.empty(len(candidates), dtype=bool)
     chunks = range(0, len(candidates), _CHUNK)
-    for i, start_ in enumerate(chunks):
+    for i, first in enumerate(chunks):
         tick.span(lo + (hi - lo) * i / len(chunks), lo + (hi - lo) * (i + 1) / len(chunks))
-        sl = slice(start_, start_ + _CHUNK)
-        theta[sl], at_zero[sl] = _search_free(leg, candidates[sl] * step, theta3_step, tick)
+        sl = slice(first, first + _CHUNK)
+        theta[sl], at_zero[sl] = _search_free(
+            leg, candidates[sl] * step, cover.theta3_range, theta3_step, tick
+        )
     inside = ~np.isnan(theta)
     result = (candidates[inside], theta[inside], at_zero[inside])
     with _memory_lock:
@@ -593,26 +683,28 @@ def _free_level(
 
 def _levels(leg: Leg, step: float) -> int:
     """How many times coarser than `step` the first level is: about half the cover radius."""
-    _, radius = _cover_cached(leg)
+    radius = _cover_of(leg).radius
     return max(0, math.floor(math.log2(radius / (2.0 * step)))) if radius > 2.0 * step else 0
 
 
-def _cover_cached(leg: Leg) -> tuple[Array, float]:
-    key = (_FORMAT, _digest(leg), "cover")
-    with _memory_lock:
-        hit = _memory.get(key)
-    if hit is None:
-        hit = _cover(leg)
-        with _memory_lock:
-            _memory[key] = hit
-    return hit  # type: ignore[return-value]
+def default_theta3_step(leg: Leg) -> float:
+    """The θ3 sample spacing used when none is given: 10°, finer for strokes under 30°.
+
+    A feasible θ3 window is about a stroke wide (|dq/dθ3| ≈ 1), so the spacing follows the
+    smallest stroke.
+
+    Example:
+        >>> round(math.degrees(default_theta3_step(Leg())), 6)
+        10.0
+    """
+    return min(DEFAULT_THETA3_STEP, float(np.min(leg.stroke)) / 3.0)
 
 
 def compute(
     leg: Leg,
     *,
     step: float = 1e-3,
-    theta3_step: float = DEFAULT_THETA3_STEP,
+    theta3_step: float | None = None,
     reading: Reading = "theta3",
     progress: Callable[[float], None] | None = None,
     cancel: CancelLike = None,
@@ -623,15 +715,20 @@ def compute(
     Args:
         leg: the leg (its leg file's content keys the cache).
         step: grid spacing (m), > 0.
-        theta3_step: largest θ3 sample spacing (rad), in (0, π]; narrow windows are refined.
+        theta3_step: largest θ3 sample spacing (rad), in (0, π]; narrow windows in between are
+            refined. None: `default_theta3_step(leg)`.
         reading: which "θ3 held fixed" `Workspace.fixed` follows (`READINGS`).
         progress: called with the fraction done, 0..1, from the computing thread.
-        cancel: a `threading.Event` or a callable; when set/true the computation raises `Cancelled`.
+        cancel: a `threading.Event` or a callable; once set/true the computation raises
+            `Cancelled` at its next check.
         disk_cache: also read and write `cache_dir()`.
 
     Raises:
-        ValueError: a step or reading out of range. `Cancelled`: cancelled.
+        ValueError: a step or reading out of range, or a step so small the grid would not fit.
+        Cancelled: cancelled.
     """
+    if theta3_step is None:
+        theta3_step = default_theta3_step(leg)
     step, theta3_step = _check(step, theta3_step, reading)
     key = _key(leg, step, theta3_step, reading)
     with _memory_lock:
@@ -645,18 +742,20 @@ def compute(
     began = time.perf_counter()
     tick = _Ticker(progress, cancel)
     tick(0.0)
-    share = 1.0 if reading == "theta3" else 0.6
+    share = 1.0 if reading == "theta3" else 0.5
     idx, theta, at_zero = _free_level(leg, step, theta3_step, _levels(leg, step), tick, 0.0, share)
     points = idx * step
     if reading == "theta3":
         fixed = at_zero
     else:
+        theta3_range = _cover_of(leg).theta3_range
         fixed = np.empty(len(points), dtype=bool)
-        chunks = range(0, len(points), _CHUNK // 16)  # (2, count, chunk) arrays per batch
-        for i, start_ in enumerate(chunks):
+        size = _CHUNK // 32  # the scan holds (2, count, size) arrays
+        chunks = range(0, len(points), size)
+        for i, first in enumerate(chunks):
             tick.span(share + (1 - share) * i / len(chunks), share + (1 - share) * (i + 1) / len(chunks))
-            sl = slice(start_, start_ + _CHUNK // 16)
-            fixed[sl] = _search_channel3(leg, points[sl], theta3_step, tick)
+            sl = slice(first, first + size)
+            fixed[sl] = _search_channel3(leg, points[sl], theta3_range, theta3_step, tick)
     ws = Workspace(
         reading=reading,
         step=step,
@@ -691,7 +790,7 @@ def convergence(
     leg: Leg,
     *,
     step: float = 1e-3,
-    theta3_step: float = DEFAULT_THETA3_STEP,
+    theta3_step: float | None = None,
     reading: Reading = "theta3",
     tolerance: float = 0.01,
     progress: Callable[[float], None] | None = None,
@@ -708,12 +807,22 @@ def convergence(
     coarse_share = 1.0 / 9.0
     sub = (lambda f: progress(f * coarse_share)) if progress else None
     coarse = compute(
-        leg, step=step, theta3_step=theta3_step, reading=reading, progress=sub, cancel=cancel,
+        leg,
+        step=step,
+        theta3_step=theta3_step,
+        reading=reading,
+        progress=sub,
+        cancel=cancel,
         disk_cache=disk_cache,
     )
     sub = (lambda f: progress(coarse_share + f * (1 - coarse_share))) if progress else None
     fine = compute(
-        leg, step=step / 2.0, theta3_step=theta3_step, reading=reading, progress=sub, cancel=cancel,
+        leg,
+        step=step / 2.0,
+        theta3_step=theta3_step,
+        reading=reading,
+        progress=sub,
+        cancel=cancel,
         disk_cache=disk_cache,
     )
     return Convergence(coarse=coarse, fine=fine, tolerance=tolerance)
@@ -757,10 +866,16 @@ def _load(key: tuple) -> Workspace | None:
             idx, theta, fixed = data["index_free"], data["theta3_free"], data["fixed"]
     except (OSError, KeyError, ValueError):
         return None
-    fmt, digest, step, theta3_step, reading = key
+    _, digest, step, theta3_step, reading = key
     ws = Workspace(
-        reading=reading, step=step, theta3_step=theta3_step, index_free=idx.astype(np.int32),
-        points_free=idx * step, theta3_free=theta, fixed=fixed.astype(bool), digest=digest,
+        reading=reading,
+        step=step,
+        theta3_step=theta3_step,
+        index_free=idx.astype(np.int32),
+        points_free=idx * step,
+        theta3_free=theta,
+        fixed=fixed.astype(bool),
+        digest=digest,
     )
     with _memory_lock:
         _memory[key] = ws
@@ -810,9 +925,7 @@ def theta3_colours(
     return np.round(np.asarray(rgba)[:, :3] * 255.0).astype(np.uint8)
 
 
-def legend(
-    limit: float, *, samples: int = 64, ticks: int = 5, cmap: str = DEFAULT_CMAP
-) -> Legend:
+def legend(limit: float, *, samples: int = 64, ticks: int = 5, cmap: str = DEFAULT_CMAP) -> Legend:
     """The colour bar for `theta3_colours(..., limit=limit)`: samples and degree labels.
 
     Example:
@@ -864,9 +977,7 @@ def boundary_mesh(ws: Workspace, *, which: Literal["free", "fixed"] = "free") ->
     verts, faces, normals, _ = measure.marching_cubes(
         vol.astype(np.float32), level=0.5, spacing=(ws.step,) * 3
     )
-    return trimesh.Trimesh(
-        vertices=verts + lo * ws.step, faces=faces, vertex_normals=normals, process=False
-    )
+    return trimesh.Trimesh(vertices=verts + lo * ws.step, faces=faces, vertex_normals=normals, process=False)
 
 
 def export_ply(
@@ -909,16 +1020,21 @@ class Job:
         leg: Leg,
         *,
         step: float = 1e-3,
-        theta3_step: float = DEFAULT_THETA3_STEP,
+        theta3_step: float | None = None,
         reading: Reading = "theta3",
         progress: Callable[[float], None] | None = None,
         on_done: Callable[[Job], None] | None = None,
         disk_cache: bool = True,
     ) -> None:
-        _check(step, theta3_step, reading)
+        _check(step, default_theta3_step(leg) if theta3_step is None else theta3_step, reading)
         self.fraction = 0.0
         self._leg = leg
-        self._kwargs = {"step": step, "theta3_step": theta3_step, "reading": reading, "disk_cache": disk_cache}
+        self._kwargs = {
+            "step": step,
+            "theta3_step": theta3_step,
+            "reading": reading,
+            "disk_cache": disk_cache,
+        }
         self._progress = progress
         self._on_done = on_done
         self._cancel = threading.Event()
@@ -978,7 +1094,7 @@ def start(
     leg: Leg,
     *,
     step: float = 1e-3,
-    theta3_step: float = DEFAULT_THETA3_STEP,
+    theta3_step: float | None = None,
     reading: Reading = "theta3",
     progress: Callable[[float], None] | None = None,
     on_done: Callable[[Job], None] | None = None,
@@ -992,6 +1108,11 @@ def start(
         23400.0
     """
     return Job(
-        leg, step=step, theta3_step=theta3_step, reading=reading, progress=progress, on_done=on_done,
+        leg,
+        step=step,
+        theta3_step=theta3_step,
+        reading=reading,
+        progress=progress,
+        on_done=on_done,
         disk_cache=disk_cache,
     ).start()

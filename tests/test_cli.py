@@ -25,7 +25,15 @@ def test_ik_json_reproduces_the_reference(capsys):
     code, out, err = run_cli(capsys, "ik", "10", "5", "-40", "--json")
     assert code == 0 and err == ""
     record = json.loads(out)
-    assert set(record) == {"foot_mm", "theta3_deg", "virtual_deg", "inputs_deg", "pulses_us", "reachable", "reason"}
+    assert set(record) == {
+        "foot_mm",
+        "theta3_deg",
+        "virtual_deg",
+        "inputs_deg",
+        "pulses_us",
+        "reachable",
+        "reason",
+    }
     np.testing.assert_allclose(record["inputs_deg"], [1.6999, -8.0023, 21.5529, 17.9032], atol=6e-5)
     np.testing.assert_allclose(record["foot_mm"], [10, 5, -40], atol=1e-9)
     assert record["reachable"] is True
@@ -85,7 +93,9 @@ def test_unreachable_json_still_prints_the_record(capsys):
 
 def test_the_installed_console_script_runs():
     """The real entry point, in a fresh process (negative numbers as positionals)."""
-    proc = subprocess.run([ANTLEG, "ik", "10", "0", "-40", "--json"], capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [ANTLEG, "ik", "10", "0", "-40", "--json"], capture_output=True, text=True, check=False
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["reachable"] is True
     proc = subprocess.run([ANTLEG, "ik", "10", "0"], capture_output=True, text=True, check=False)

@@ -27,9 +27,9 @@ IK_REFERENCES = [
     ((10, 5, -40), 15.0, (-2.7814, -0.8961, 27.5473, 11.9723)),
 ]
 
-inputs_in_stroke = st.lists(
-    st.floats(-STROKE_DEG, STROKE_DEG, allow_nan=False), min_size=4, max_size=4
-).map(lambda q: np.radians(q))
+inputs_in_stroke = st.lists(st.floats(-STROKE_DEG, STROKE_DEG, allow_nan=False), min_size=4, max_size=4).map(
+    lambda q: np.radians(q)
+)
 
 
 @pytest.mark.parametrize(("inputs_deg", "foot_mm", "virtual_deg"), REFERENCES)
@@ -70,7 +70,9 @@ def test_sfb_closed_form_matches_the_cross_product_of_its_axes():
     q_a, q_b = np.radians([[10, -25, 33]]), np.radians([[-7, 30, 33]])
     w_a, w_b = sfb.axes(q_a, q_b)
     d = np.cross(w_a, w_b)
-    np.testing.assert_allclose(d / np.linalg.norm(d, axis=-1, keepdims=True), sfb.direction(q_a, q_b), atol=1e-15)
+    np.testing.assert_allclose(
+        d / np.linalg.norm(d, axis=-1, keepdims=True), sfb.direction(q_a, q_b), atol=1e-15
+    )
 
 
 @settings(max_examples=300, deadline=None)
@@ -102,7 +104,9 @@ def test_batch_shapes_broadcast_theta3():
     assert state.foot.shape == (5, 7, 3) and state.theta3.shape == (5, 7) and state.virtual.shape == (5, 7, 4)
     sol = LEG.ik(state.foot[:, :1, :], state.theta3)  # (5,1,3) with (5,7) → (5,7)
     assert sol.inputs.shape == (5, 7, 4) and sol.reachable.shape == (5, 7)
-    np.testing.assert_allclose(LEG.fk(sol.inputs).foot, np.broadcast_to(state.foot[:, :1, :], (5, 7, 3)), atol=1e-9)
+    np.testing.assert_allclose(
+        LEG.fk(sol.inputs).foot, np.broadcast_to(state.foot[:, :1, :], (5, 7, 3)), atol=1e-9
+    )
 
 
 def test_long_batches_equal_short_ones():
@@ -229,7 +233,9 @@ def test_ik_toward_stops_at_the_boundary():
     np.testing.assert_allclose(LEG.fk(np.array(point.inputs)).foot, stop, atol=1e-9)
     # Just beyond the stop nothing is reachable without a jump.
     beyond = LEG.ik_one(start + min(1.0, fraction + 1e-6) * (target - start), 0.0, near=point.inputs)
-    assert not beyond.reachable or max(abs(a - b) for a, b in zip(beyond.inputs, point.inputs)) > 0
+    assert (
+        not beyond.reachable or max(abs(a - b) for a, b in zip(beyond.inputs, point.inputs, strict=True)) > 0
+    )
 
 
 @pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((2, 5))])

@@ -15,7 +15,11 @@ def test_default_leg_file_matches_the_kinematics_defaults():
     spec = load_leg()
     g = spec.geometry
     assert (g.femur_mm, g.tibia_mm, g.crank_mm, g.femur_neutral_deg, g.knee_neutral_deg) == (
-        25.0, 25.0, 6.0, -45.0, 135.0,
+        25.0,
+        25.0,
+        6.0,
+        -45.0,
+        135.0,
     )
     assert spec.limits.strokes_deg() == (34.0,) * 4
     assert [c.controller_channel for c in spec.channel.all()] == [0, 1, 2, 3]

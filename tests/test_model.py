@@ -63,6 +63,9 @@ def robot(generated) -> yourdfpy.URDF:
 def pose(robot: yourdfpy.URDF, leg: Leg, inputs) -> None:
     """Publish the joint vector the way a viewer does: the actuated joints, in order."""
     positions = leg.joint_positions(inputs)
+    # trimesh's scene graph keeps a transform that changes by less than ~1e-8 (allclose), and
+    # hypothesis tries poses that close together: start each pose from a far one.
+    robot.update_cfg(np.full(len(robot.actuated_joint_names), 2.5))
     robot.update_cfg(np.array([positions[name] for name in robot.actuated_joint_names]))
 
 
@@ -320,7 +323,8 @@ def _user_leg(tmp_path: Path, urdf_section: str, urdf_text: str | None = USER_UR
 def test_user_urdf_and_joint_mapping(tmp_path):
     spec = _user_leg(
         tmp_path,
-        '[urdf]\npath = "cad/leg.urdf"\nfoot_link = "toe"\n[urdf.joints]\ninput_1 = "hip"\nknee = "Knee Joint"\n',
+        '[urdf]\npath = "cad/leg.urdf"\nfoot_link = "toe"\n'
+        '[urdf.joints]\ninput_1 = "hip"\nknee = "Knee Joint"\n',
     )
     files = resolve_urdf(spec, cache_dir=tmp_path / "cache")
     assert files.urdf == tmp_path / "cad" / "leg.urdf" and not files.generated

@@ -42,8 +42,8 @@ def pin_one_core() -> int | None:
         return None
 
 
-def run_sections(leg: Leg, names: tuple[str, ...] = SECTIONS, *, quick: bool = False) -> dict[str, list[Figure]]:
+def run_sections(
+    leg: Leg, names: tuple[str, ...] = SECTIONS, *, quick: bool = False
+) -> dict[str, list[Figure]]:
     """Run the named sections in order and return their figures."""
-    return {
-        name: importlib.import_module(f"app.bench.{name}").run(leg, quick=quick) for name in names
-    }
+    return {name: importlib.import_module(f"app.bench.{name}").run(leg, quick=quick) for name in names}

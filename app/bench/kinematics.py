@@ -62,15 +62,32 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
 
     per_batch = t_batch / n
     return [
-        Figure("ik_batch_solves_per_s", f"batch IK over {n:,} targets", n / t_batch, "solves/s",
-               ">= 3e6", n / t_batch >= 3e6),
+        Figure(
+            "ik_batch_solves_per_s",
+            f"batch IK over {n:,} targets",
+            n / t_batch,
+            "solves/s",
+            ">= 3e6",
+            n / t_batch >= 3e6,
+        ),
         Figure("fk_batch_solves_per_s", f"batch FK over {n:,} poses", n / t_fk, "solves/s"),
-        Figure("ik_single_us", "single-target IK (ik_one)", t_single * 1e6, "us", "<= 15",
-               t_single * 1e6 <= 15),
+        Figure(
+            "ik_single_us", "single-target IK (ik_one)", t_single * 1e6, "us", "<= 15", t_single * 1e6 <= 15
+        ),
         Figure("ik_single_near_us", "single-target IK tracking a branch (near=)", t_near * 1e6, "us"),
-        Figure("baseline_us", f"scipy least_squares on the FK ({k} targets, worst foot error "
-               f"{worst:.1e} m)", t_base * 1e6, "us"),
-        Figure("speedup_single", "baseline / single-target IK", t_base / t_single, "x", ">= 300",
-               t_base / t_single >= 300),
+        Figure(
+            "baseline_us",
+            f"scipy least_squares on the FK ({k} targets, worst foot error {worst:.1e} m)",
+            t_base * 1e6,
+            "us",
+        ),
+        Figure(
+            "speedup_single",
+            "baseline / single-target IK",
+            t_base / t_single,
+            "x",
+            ">= 300",
+            t_base / t_single >= 300,
+        ),
         Figure("speedup_batch", "baseline / batch IK per target", t_base / per_batch, "x"),
     ]

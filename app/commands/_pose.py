@@ -54,7 +54,8 @@ def report(
         assert virtual_deg is not None and inputs_deg is not None and pulses is not None
         print(f"foot        {_row(foot_mm, '.4f')}  mm")
         print(f"theta3      {theta3_deg:.4f}  deg")
-        print(f"virtual     {_row(virtual_deg, '.4f')}  deg (theta1 pitch, theta2 abduction, theta3 roll, theta4 knee)")
+        legend = "theta1 pitch, theta2 abduction, theta3 roll, theta4 knee"
+        print(f"virtual     {_row(virtual_deg, '.4f')}  deg ({legend})")
         print(f"inputs      {_row(inputs_deg, '.4f')}  deg (channels 1..4)")
         print(f"pulses      {_row(pulses, '.1f')}  us")
         print(f"reachable   {'yes' if ok else 'no: ' + reason.message}")

@@ -12,8 +12,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.bench import SECTIONS
 
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--only", metavar="SECTION", action="append", choices=SECTIONS,
-                        help=f"run only these sections ({', '.join(SECTIONS)}); repeatable")
+    parser.add_argument(
+        "--only",
+        metavar="SECTION",
+        action="append",
+        choices=SECTIONS,
+        help=f"run only these sections ({', '.join(SECTIONS)}); repeatable",
+    )
     parser.add_argument("--quick", action="store_true", help="smaller runs (a smoke test, not the figures)")
 
 
@@ -33,8 +38,10 @@ def run(args: argparse.Namespace) -> int:
         out = {
             "machine": {"python": platform.python_version(), "core": core, "quick": args.quick},
             "sections": {
-                name: {f.key: {"value": f.value, "unit": f.unit, "target": f.target, "met": f.met}
-                       for f in figures}
+                name: {
+                    f.key: {"value": f.value, "unit": f.unit, "target": f.target, "met": f.met}
+                    for f in figures
+                }
                 for name, figures in results.items()
             },
         }

@@ -11,12 +11,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Host, port, θ3 policy and an optional serial connection at start."""
     parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default: loopback only)")
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
-    parser.add_argument("--policy", default="manual", choices=("manual", "hold", "force", "margin"),
-                        help="initial theta3 policy")
-    parser.add_argument("--serial", metavar="PORT", default=None,
-                        help="connect the hardware bridge at start (device path or pyserial URL)")
-    parser.add_argument("--protocol", default="native", choices=("native", "maestro", "ssc32"),
-                        help="board protocol for --serial")
+    parser.add_argument(
+        "--policy",
+        default="manual",
+        choices=("manual", "hold", "force", "margin"),
+        help="initial theta3 policy",
+    )
+    parser.add_argument(
+        "--serial",
+        metavar="PORT",
+        default=None,
+        help="connect the hardware bridge at start (device path or pyserial URL)",
+    )
+    parser.add_argument(
+        "--protocol",
+        default="native",
+        choices=("native", "maestro", "ssc32"),
+        help="board protocol for --serial",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,16 +51,26 @@ def run(args: argparse.Namespace) -> int:
     except ValueError:
         loopback = args.host == "localhost"
     if not loopback:
-        print(f"antleg: warning: binding {args.host} lets other machines drive this leg (and its hardware)",
-              file=sys.stderr)
+        print(
+            f"antleg: warning: binding {args.host} lets other machines drive this leg (and its hardware)",
+            file=sys.stderr,
+        )
     from app.hardware import HardwareError
 
     try:
-        app = start(leg, host=args.host, port=args.port, policy=args.policy, serial=args.serial,
-                    protocol=args.protocol)
+        app = start(
+            leg,
+            host=args.host,
+            port=args.port,
+            policy=args.policy,
+            serial=args.serial,
+            protocol=args.protocol,
+        )
     except HardwareError as exc:
         raise UsageError(f"--serial {args.serial}: {exc}") from None
-    print(f"antleg: serving {spec.name} at http://{args.host}:{app.server.get_port()}  (Ctrl-C to stop)",
-          flush=True)
+    print(
+        f"antleg: serving {spec.name} at http://{args.host}:{app.server.get_port()}  (Ctrl-C to stop)",
+        flush=True,
+    )
     app.wait()
     return 0

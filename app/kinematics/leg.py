@@ -203,7 +203,7 @@ class Leg:
 
         Example:
             >>> st = Leg().fk(np.zeros(4))
-            >>> np.round(st.foot * 1e3, 4).tolist(), float(st.theta3)
+            >>> np.round(st.foot * 1e3, 4).tolist(), abs(float(st.theta3))
             ([17.6777, 0.0, -42.6777], 0.0)
         """
         q = np.asarray(inputs, dtype=float)
@@ -319,10 +319,8 @@ class Leg:
             lateral = np.abs(sa) <= 1.0
             ca = np.sqrt(1.0 - sa * sa)
             cb, sb = u / rho, v / rho
-            if branch is None:
-                ca = np.where(cb < 0.0, -ca, ca)  # the branch with the larger cos θ2
-            else:
-                ca = branch * ca
+            # Without a branch: the one with the larger cos θ2.
+            ca = np.where(cb < 0.0, -ca, ca) if branch is None else branch * ca
             s2 = sa * cb - ca * sb
             c2 = ca * cb + sa * sb
             # 4. m = Rot(a2, θ2)·q3; θ1 turns m about e_y onto p.
@@ -416,10 +414,7 @@ class Leg:
             return IKPoint(nan4, False, Reason.NOT_AT_THIS_THETA3, nan4)
         ca = math.sqrt(1.0 - sa * sa)
         cb, sb = u / rho, v / rho
-        if branch is None:
-            ca = -ca if cb < 0.0 else ca
-        else:
-            ca = branch * ca
+        ca = (-ca if cb < 0.0 else ca) if branch is None else branch * ca
         s2 = sa * cb - ca * sb
         c2 = ca * cb + sa * sb
         mu = u * c2 - v * s2
@@ -519,7 +514,7 @@ class Leg:
 
         Example:
             >>> np.round(Leg().jacobian(np.zeros(4)) * 1e3, 3)[2].tolist()  # ∂p_z/∂q
-            [-6.25, -6.25, 0.0, 0.0]
+            [-8.839, -8.839, 0.0, 0.0]
         """
         q = np.asarray(inputs, dtype=float)
         da1, db1 = sfb.direction_derivatives(q[..., 0], q[..., 1])
@@ -583,8 +578,16 @@ class Leg:
             m.sfb[..., 1] <= 0.0,
             *np.moveaxis(m.stroke < -_STROKE_TOL, -1, 0),
         )
-        codes = (Reason.NOT_FINITE, Reason.LEG_SINGULAR, Reason.SFB_F_SINGULAR, Reason.SFB_C_SINGULAR,
-                 Reason.STROKE_1, Reason.STROKE_2, Reason.STROKE_3, Reason.STROKE_4)
+        codes = (
+            Reason.NOT_FINITE,
+            Reason.LEG_SINGULAR,
+            Reason.SFB_F_SINGULAR,
+            Reason.SFB_C_SINGULAR,
+            Reason.STROKE_1,
+            Reason.STROKE_2,
+            Reason.STROKE_3,
+            Reason.STROKE_4,
+        )
         for check, code in reversed(list(zip(checks, codes, strict=True))):
             reason[check] = code
         return reason

@@ -7,8 +7,9 @@ vectorised IK call, then refined by a parabola through the best sample and its n
 Example:
     >>> from app.kinematics import Leg
     >>> leg = Leg()
-    >>> best = best_theta3(leg, leg.fk(np.zeros(4)).foot, objective="force")
-    >>> best.value > float(leg.force_capability(np.zeros(4)))   # beats θ3 = 0
+    >>> foot = np.array([0.012, 0.004, -0.041])
+    >>> best = best_theta3(leg, foot, objective="force")
+    >>> best.value > float(leg.force_capability(leg.ik(foot, 0.0).inputs))   # beats θ3 = 0
     True
 """
 

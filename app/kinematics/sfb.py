@@ -16,8 +16,8 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
-    "SQRT3",
     "SINGULAR_ELEVATION",
+    "SQRT3",
     "axes",
     "direction",
     "direction_derivatives",
@@ -107,7 +107,7 @@ def direction_derivatives(q_a: npt.ArrayLike, q_b: npt.ArrayLike) -> tuple[Array
 
     Example:
         >>> da, db = direction_derivatives(0.0, 0.0)
-        >>> np.round(da, 4).tolist(), np.round(db, 4).tolist()
+        >>> np.round(da + 0.0, 4).tolist(), np.round(db + 0.0, 4).tolist()
         ([0.0, 0.5, 0.866], [0.0, 0.5, -0.866])
     """
     q_a = np.asarray(q_a, dtype=float)

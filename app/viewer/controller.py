@@ -169,7 +169,9 @@ class LegController:
             pt = self.leg.ik_one(current.foot, theta3_rad, near=current.inputs)
             if not pt.reachable:
                 return self._publish(
-                    current.inputs, source="theta3", target=current.target,
+                    current.inputs,
+                    source="theta3",
+                    target=current.target,
                     reason=f"theta3 = {math.degrees(theta3_rad):.1f} deg: {pt.reason.message}",
                 )
             return self._publish(pt.inputs, source="theta3", target=None, reason="")
@@ -255,4 +257,3 @@ def _vec3(v: object) -> Vec3:
 def _vec4(v: object) -> Vec4:
     a = np.asarray(v, dtype=float).reshape(4)
     return (float(a[0]), float(a[1]), float(a[2]), float(a[3]))
-

@@ -55,7 +55,9 @@ class LegScene:
             section_size=25.0,
             position=(0.0, 0.0, -reach_mm - 2.0),
         )
-        scene.add_frame("/body", axes_length=0.4 * reach_mm, axes_radius=0.01 * reach_mm, origin_radius=0.02 * reach_mm)
+        scene.add_frame(
+            "/body", axes_length=0.4 * reach_mm, axes_radius=0.01 * reach_mm, origin_radius=0.02 * reach_mm
+        )
         self._urdf = ViserUrdf(server, urdf_path, scale=MM, root_node_name="/body/leg")
         names = self._urdf.get_actuated_joint_names()
         self._urdf.update_cfg(np.zeros(len(names)))  # joint frames start at identity
@@ -67,7 +69,12 @@ class LegScene:
         self._mover_names = [inverse.get(name, name) for name, *_ in self._movers or ()]
         self._marker = scene.add_icosphere("/target", radius=0.035 * reach_mm, color=GREEN, subdivisions=3)
         self._trail = scene.add_spline_catmull_rom(
-            "/trail", points=np.zeros((2, 3)), thickness=2.0, thickness_units="screen", color=TRAIL, visible=False
+            "/trail",
+            points=np.zeros((2, 3)),
+            thickness=2.0,
+            thickness_units="screen",
+            color=TRAIL,
+            visible=False,
         )
         self._gizmo = scene.add_transform_controls(
             "/foot_gizmo", scale=0.45 * reach_mm, disable_rotations=True, line_width=3.0, depth_test=False

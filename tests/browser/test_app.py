@@ -114,7 +114,11 @@ def test_typed_foot_target_moves_the_sliders_to_the_ik_answer(page, app):
 
     def sliders_at_answer() -> bool:
         values = [
-            float(page.locator(f'[id="{_control_id(page, f"ch{i} (°)")}"] [role="slider"]').get_attribute("aria-valuenow"))
+            float(
+                page.locator(f'[id="{_control_id(page, f"ch{i} (°)")}"] [role="slider"]').get_attribute(
+                    "aria-valuenow"
+                )
+            )
             for i in range(1, 5)
         ]
         return np.allclose(values, expected, atol=0.006)

@@ -27,7 +27,9 @@ PLOT_SECONDS = 10.0
 class DemoPanel:
     """Pick a demo, check it, play it; capture poses and replay them; plots of the last seconds."""
 
-    def __init__(self, server: viser.ViserServer, controller: LegController, *, plot_hz: float = 10.0) -> None:
+    def __init__(
+        self, server: viser.ViserServer, controller: LegController, *, plot_hz: float = 10.0
+    ) -> None:
         self._server = server
         self._controller = controller
         self._taught: list[demos.Pose] = []
@@ -112,8 +114,9 @@ class DemoPanel:
             self._start(traj)
 
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._plot_loop, args=(1.0 / plot_hz,), daemon=True,
-                                        name="antleg-plots")
+        self._thread = threading.Thread(
+            target=self._plot_loop, args=(1.0 / plot_hz,), daemon=True, name="antleg-plots"
+        )
         self._thread.start()
 
     def show(self, pose: Pose) -> None:
@@ -129,12 +132,14 @@ class DemoPanel:
     # ------------------------------------------------------------------ internals
     def _plot(self, title: str, names: tuple[str, ...]) -> viser.GuiUplotHandle:
         colours = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e")
-        series = (viser.uplot.Series(label="t (s)"),) + tuple(
-            viser.uplot.Series(label=n, stroke=c, width=1.5) for n, c in zip(names, colours, strict=False)
+        series = (
+            viser.uplot.Series(label="t (s)"),
+            *(viser.uplot.Series(label=n, stroke=c, width=1.5) for n, c in zip(names, colours, strict=False)),
         )
         data = tuple(np.zeros(2) for _ in range(len(names) + 1))
-        return self._server.gui.add_uplot(data, series, title=title, aspect=2.0,
-                                          scales={"x": viser.uplot.Scale(time=False, auto=True)})
+        return self._server.gui.add_uplot(
+            data, series, title=title, aspect=2.0, scales={"x": viser.uplot.Scale(time=False, auto=True)}
+        )
 
     def _build_params(self) -> None:
         for handle in self._params.values():
@@ -143,14 +148,18 @@ class DemoPanel:
         values = spec.defaults(self._controller.leg)
         with self._params_folder:
             self._params = {
-                p.name: self._server.gui.add_number(p.label, float(values[p.name]), min=p.low, max=p.high, step=p.step)
+                p.name: self._server.gui.add_number(
+                    p.label, float(values[p.name]), min=p.low, max=p.high, step=p.step
+                )
                 for p in spec.params
             }
 
     def _trajectory(self) -> demos.Trajectory | None:
         spec = demos.DEMOS[self._by_label[self.choice.value]]
         try:
-            return spec.trajectory(self._controller.leg, **{k: float(h.value) for k, h in self._params.items()})
+            return spec.trajectory(
+                self._controller.leg, **{k: float(h.value) for k, h in self._params.items()}
+            )
         except ValueError as exc:
             self._say(str(exc), error=True)
             return None

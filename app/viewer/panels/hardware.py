@@ -56,10 +56,19 @@ class HardwarePanel:
                 self.trims = []
                 self.directions = []
                 for i, ch in enumerate(controller.leg.spec.channel.all()):
-                    self.trims.append(gui.add_number(f"ch{i + 1} trim (µs)", ch.trim_us, step=1.0, min=-500.0, max=500.0))
-                    self.directions.append(gui.add_dropdown(f"ch{i + 1} direction", ("+1", "-1"),
-                                                            initial_value="+1" if ch.direction > 0 else "-1"))
-                self.save = gui.add_button("Save to leg file", hint="writes trim and direction, keeping comments")
+                    self.trims.append(
+                        gui.add_number(f"ch{i + 1} trim (µs)", ch.trim_us, step=1.0, min=-500.0, max=500.0)
+                    )
+                    self.directions.append(
+                        gui.add_dropdown(
+                            f"ch{i + 1} direction",
+                            ("+1", "-1"),
+                            initial_value="+1" if ch.direction > 0 else "-1",
+                        )
+                    )
+                self.save = gui.add_button(
+                    "Save to leg file", hint="writes trim and direction, keeping comments"
+                )
                 self.save_note = gui.add_markdown("")
 
         @self.estop.on_click
@@ -94,8 +103,9 @@ class HardwarePanel:
             self._save(event.client)
 
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._status_loop, args=(1.0 / status_hz,), daemon=True,
-                                        name="antleg-hw-status")
+        self._thread = threading.Thread(
+            target=self._status_loop, args=(1.0 / status_hz,), daemon=True, name="antleg-hw-status"
+        )
         self._thread.start()
 
     def connect(self, port: str, *, protocol: str) -> None:
@@ -142,8 +152,12 @@ class HardwarePanel:
         try:
             spec = None
             for i in range(4):
-                spec = save_calibration(source, i + 1, trim_us=float(self.trims[i].value),
-                                        direction=1 if self.directions[i].value == "+1" else -1)
+                spec = save_calibration(
+                    source,
+                    i + 1,
+                    trim_us=float(self.trims[i].value),
+                    direction=1 if self.directions[i].value == "+1" else -1,
+                )
         except (LegFileError, ValueError) as exc:
             self.save_note.content = f"Not saved: {html.escape(str(exc))}"
             return

@@ -28,7 +28,9 @@ class FootPanel:
             self.status = gui.add_html("")
             foot_mm = np.asarray(controller.pose.foot) * 1e3
             self.xyz = [
-                gui.add_number(f"{axis} (mm)", float(round(v, 3)), step=0.1, hint=f"foot {axis} in the body frame")
+                gui.add_number(
+                    f"{axis} (mm)", float(round(v, 3)), step=0.1, hint=f"foot {axis} in the body frame"
+                )
                 for axis, v in zip("xyz", foot_mm, strict=True)
             ]
             self.home = gui.add_button("Home", hint="all inputs to neutral")
@@ -71,7 +73,10 @@ class ServoPanel:
                 lim = round(math.degrees(float(leg.stroke[i])), 1)
                 slider = gui.add_slider(
                     self._label(i, float(controller.pose.pulses_us[i])),
-                    min=-lim, max=lim, step=0.1, initial_value=0.0,
+                    min=-lim,
+                    max=lim,
+                    step=0.1,
+                    initial_value=0.0,
                     hint=f"channel {i + 1} input-shaft angle (deg); the label shows its pulse",
                 )
                 self.sliders.append(slider)
@@ -101,11 +106,17 @@ class Theta3Panel:
         gui = server.gui
         with gui.add_folder("θ3 · redundancy"):
             self.policy = gui.add_dropdown(
-                "policy", tuple(POLICIES.values()), initial_value=POLICIES[controller.policy],
+                "policy",
+                tuple(POLICIES.values()),
+                initial_value=POLICIES[controller.policy],
                 hint="how θ3 (the leg-plane roll about the femur) is chosen while the foot moves",
             )
             self.theta3 = gui.add_slider(
-                "θ3 (deg)", min=-90.0, max=90.0, step=0.5, initial_value=0.0,
+                "θ3 (deg)",
+                min=-90.0,
+                max=90.0,
+                step=0.5,
+                initial_value=0.0,
                 hint="roll of the leg plane about the femur: the posture changes, the foot stays",
             )
         by_label = {label: key for key, label in POLICIES.items()}

@@ -31,8 +31,8 @@ def readout_markdown(pose: Pose) -> str:
             f"| foot (mm) | {foot} | |",
             f"| θ1..θ4 (deg) | {virtual} |",
             f"| stroke margin (deg) | {stroke} |",
-            f"| singularity margin (deg) | SFB-F {deg(pose.sfb_margin[0]):.1f} | SFB-C {deg(pose.sfb_margin[1]):.1f}"
-            f" | leg {deg(pose.leg_margin):.1f} | |",
+            f"| singularity margin (deg) | SFB-F {deg(pose.sfb_margin[0]):.1f} "
+            f"| SFB-C {deg(pose.sfb_margin[1]):.1f} | leg {deg(pose.leg_margin):.1f} | |",
             f"| force along −z (N) | {pose.force_down_n:.3f} | | | |",
         ]
     )

@@ -23,7 +23,9 @@ __all__ = ["WorkspacePanel"]
 class WorkspacePanel:
     """Toggles for the free cloud (coloured by θ3), the θ3-fixed cloud and the current-θ3 slice."""
 
-    def __init__(self, server: viser.ViserServer, controller: LegController, *, compute_now: bool = True) -> None:
+    def __init__(
+        self, server: viser.ViserServer, controller: LegController, *, compute_now: bool = True
+    ) -> None:
         self._server = server
         self._controller = controller
         self._lock = threading.Lock()
@@ -33,8 +35,11 @@ class WorkspacePanel:
         self._clouds: dict[str, viser.PointCloudHandle] = {}
         gui = server.gui
         with gui.add_folder("Workspace", expand_by_default=False):
-            self.reading = gui.add_dropdown("θ3 fixed means", tuple(workspace.READINGS.values()),
-                                            initial_value=workspace.READINGS["theta3"])
+            self.reading = gui.add_dropdown(
+                "θ3 fixed means",
+                tuple(workspace.READINGS.values()),
+                initial_value=workspace.READINGS["theta3"],
+            )
             self.step = gui.add_number("grid step (mm)", 1.0, min=0.25, max=5.0, step=0.25)
             self.compute = gui.add_button("Compute")
             self.progress = gui.add_progress_bar(0.0, animated=True, visible=False)
@@ -42,7 +47,9 @@ class WorkspacePanel:
             self.show_free = gui.add_checkbox("θ3 free, coloured by θ3", True)
             self.show_fixed = gui.add_checkbox("θ3 fixed", False)
             self.show_slice = gui.add_checkbox("reachable at current θ3", False)
-            self.point_size = gui.add_slider("point size (mm)", min=0.1, max=2.0, step=0.05, initial_value=0.45)
+            self.point_size = gui.add_slider(
+                "point size (mm)", min=0.1, max=2.0, step=0.05, initial_value=0.45
+            )
             self.legend = gui.add_html("")
 
         @self.compute.on_click
@@ -79,8 +86,10 @@ class WorkspacePanel:
 
     def show(self, pose: Pose) -> None:
         """Keep the current-θ3 slice in step with the pose."""
-        if self.show_slice.value and self._ws is not None and (
-            self._slice_theta3 is None or abs(pose.theta3 - self._slice_theta3) > math.radians(0.5)
+        if (
+            self.show_slice.value
+            and self._ws is not None
+            and (self._slice_theta3 is None or abs(pose.theta3 - self._slice_theta3) > math.radians(0.5))
         ):
             self._draw()
 
@@ -118,9 +127,18 @@ class WorkspacePanel:
         size = float(self.point_size.value)
         lim = float(np.max(np.abs(ws.theta3_free))) if len(ws.theta3_free) else 0.0
         views = {
-            "free": (self.show_free.value, lambda: (ws.points_free, workspace.theta3_colours(ws.theta3_free, limit=lim))),
-            "fixed": (self.show_fixed.value, lambda: (ws.points_fixed, np.array([90, 90, 90], dtype=np.uint8))),
-            "slice": (self.show_slice.value, lambda: (self._slice(ws), np.array([40, 160, 90], dtype=np.uint8))),
+            "free": (
+                self.show_free.value,
+                lambda: (ws.points_free, workspace.theta3_colours(ws.theta3_free, limit=lim)),
+            ),
+            "fixed": (
+                self.show_fixed.value,
+                lambda: (ws.points_fixed, np.array([90, 90, 90], dtype=np.uint8)),
+            ),
+            "slice": (
+                self.show_slice.value,
+                lambda: (self._slice(ws), np.array([40, 160, 90], dtype=np.uint8)),
+            ),
         }
         with self._server.atomic():
             for name, (visible, make) in views.items():
@@ -130,8 +148,12 @@ class WorkspacePanel:
                     continue
                 points, colours = make()
                 self._clouds[name] = self._server.scene.add_point_cloud(
-                    f"/workspace/{name}", points=np.asarray(points, dtype=np.float32) * MM, colors=colours,
-                    point_size=size, point_shape="circle", precision="float32",
+                    f"/workspace/{name}",
+                    points=np.asarray(points, dtype=np.float32) * MM,
+                    colors=colours,
+                    point_size=size,
+                    point_shape="circle",
+                    precision="float32",
                 )
             self.legend.content = _legend_html(workspace.legend(lim)) if self.show_free.value else ""
 
