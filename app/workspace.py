@@ -10,34 +10,37 @@ channel (channel 3) held at neutral. Neither reproduces both of the paper's figu
 
 How the exact test avoids a brute-force scan over θ3 (every step is vectorised over points):
 
-1. **Candidates.** Forward kinematics of a 17⁴ grid over the stroke box gives sample feet; any
-   reachable foot lies within `r = ‖J‖max · (half-diagonal of one input cell)` of a sample
-   (×1.25 margin on the sampled Jacobian norm). Grid points in cells of size ≥ r next to a
-   sample cell are the candidates of the coarsest level; the distance from the hip (law of
-   cosines) and the lateral bound below drop more.
+1. **Candidates.** Forward kinematics of a 17⁴ grid over the stroke box gives sample feet and
+   their θ3. Any reachable foot lies within `r = ‖J‖max · (half-diagonal of one input cell)`
+   of a sample foot (×1.25 on the sampled Jacobian norm), and any reachable θ3 within the
+   samples' θ3 range widened the same way (near the straight leg θ3 takes every value: the
+   whole circle). Grid points in or next to a cell (of size ≥ r) holding a sample are the
+   candidates of the coarsest level.
 2. **Lateral bound.** For a foot p the knee ψ is fixed, and the IK's abduction step is defined
-   iff `p_y² ≤ u² + (L2 sin ψ)² sin² θ3` (u = L1 − L2 cos ψ): the feasible θ3 lie in
-   `|sin θ3| ≥ s*`, i.e. the two arcs `[a, π − a]` and `[−π + a, −a]` with `a = asin s*`.
-   Each arc is sampled with its own spacing ≤ `theta3_step`, its end points included.
+   iff `p_y² ≤ u² + (L2 sin ψ)² sin² θ3` (u = L1 − L2 cos ψ): the feasible θ3 lie on the
+   arcs `[a, π − a]` and `[−π + a, −a]`, `a = asin s*`, cut to θ3's range. Each arc is
+   sampled with its own spacing ≤ `theta3_step` (10°, or a third of the smallest stroke).
 3. **Scan nearest zero first.** θ3 = 0 is tried first (that is `V_fixed` of the θ3 reading);
-   then the samples ±θ in order of |θ|, dropping each point as soon as one sample reaches
-   it. The zero-ward neighbour of that sample did not, so bisection (10 steps) between them
-   gives the feasible θ3 nearest zero that colours the point.
-4. **Narrow windows.** Near the boundary the feasible θ3 window shrinks below the sample
-   spacing. The stroke margin `m(θ3) = min_i (stroke_i − |q_i|)` is continuous in θ3 with
-   `|dm/dθ3| ≤ max |dq_i/dθ3|` (≈ 1.4 inside the strokes of the default leg;
-   `LIPSCHITZ = 3` is assumed): a point none of whose samples reach it is refined only if
-   its best sample has `m > −LIPSCHITZ · spacing`, by a golden-section search for the
-   maximum of m within one spacing of that sample. On the default leg this finds every
-   point a 0.5° brute-force scan finds, and the narrow windows such a scan misses.
-5. **Coarse to fine in task space.** Levels run from `step · 2^k` (about half of r) down to
-   `step`; each finer level tests exactly the grid points inside the coarse cells that have
-   at least one reachable corner. This assumes no part of `V_free` is thinner than the
-   coarse step (true for the blob-shaped workspace of this leg).
+   then one sample on each arc at a time in order of |θ3|, dropping each point as soon as a
+   sample reaches it. The sample one spacing nearer zero did not, so bisection (14 steps)
+   between the two gives the feasible θ3 nearest zero, which colours the point.
+4. **Narrow windows.** Near the boundary the feasible θ3 window shrinks below the spacing.
+   The stroke margin `m(θ3) = min_i (stroke_i − |q_i|)` is continuous in θ3 with
+   `|dm/dθ3| ≤ max |dq_i/dθ3|` (≤ 1.41 inside the strokes of the default leg;
+   `LIPSCHITZ = 2` is assumed), so m can reach 0 between samples a, b only if
+   `(m_a + m_b)/2 + LIPSCHITZ·|b − a|/2 ≥ 0`. For points no sample reaches, such intervals
+   go through branch and bound: halve, test the midpoint, keep the halves that still pass.
+   On the default leg this finds every point a 0.5° brute-force scan finds, and the windows
+   narrower than 0.5° that such a scan misses.
+5. **Coarse to fine in task space.** Levels run from `step · 2^k` (about r / 2) down to
+   `step`; each finer level tests exactly the grid points of the coarse cells that have at
+   least one reachable corner. This assumes no part of `V_free` is thinner than the coarse
+   step (true of the blob-shaped workspaces of this mechanism).
 6. **Channel 3 at neutral.** For each point of `V_free` the roots of q3(θ3) are bracketed by
-   the same samples (sign changes, and local extrema of q3 that come within
-   `LIPSCHITZ · spacing` of zero, refined by golden section), bisected (24 steps) and
-   tested for reachability at the root.
+   the same samples: sign changes, and neighbours of one sign close enough to zero that q3
+   may dip through it in between (found by golden section). Brackets where the margin bound
+   leaves no room for a reachable root are dropped; the rest are bisected (16 steps) and
+   the IK tested at the root. On the default leg it agrees point for point with a 0.05° scan.
 
 The computation checks `cancel` and reports `progress(fraction)` as it goes; `start` runs it
 in a background thread. Results are cached in memory per leg-file content
@@ -124,9 +127,10 @@ _FORMAT = 1  # bump when the algorithm or the cached arrays change
 _EDGE = 1e-9  # rad: keeps samples strictly inside the lateral arcs, where |sin θ2| ≤ 1 holds
 _CHUNK = 65_536  # points per vectorised batch: bounds memory, paces progress and cancel
 _COVER_SAMPLES = 17  # per input axis for the candidate cover
-_BISECT_FREE = 10
-_BISECT_ROOT = 24
+_BISECT_FREE = 14
+_BISECT_ROOT = 16
 _GOLDEN = 12
+_WINDOW_LEVELS = 24  # halvings of a sample spacing: 10° / 2²⁴ ≈ 6e-7°
 _GOLDEN_RATIO = (math.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -159,6 +163,8 @@ class Workspace:
     """The leg-file content this belongs to (`LegFile.digest`, or a hash of the values)."""
     elapsed_s: float = 0.0
     """Time the computation took (0 when it came from the cache)."""
+    tested: int = 0
+    """Grid points tested at this step (0 when it came from the cache)."""
 
     @property
     def points_fixed(self) -> Array:
@@ -355,26 +361,20 @@ def _search_free(
     theta[at_zero] = 0.0
     a, ok = _lateral(leg, p)
     todo = np.flatnonzero(~at_zero & ok)
-    arcs = _arcs(a[todo], theta3_range, theta3_step)
+    all_arcs = arcs = _arcs(a[todo], theta3_range, theta3_step)
+    # Margins of every sample, kept for the points no sample reaches (column = first todo order).
+    margins = np.full((2, arcs.count, len(todo)), -np.inf)
+    col = np.arange(len(todo))
     pu = p[todo]
-    best_m = np.full(len(todo), -np.inf)
-    best_t = np.zeros(len(todo))
-    best_side = np.zeros(len(todo), dtype=np.intp)
     brackets: list[tuple[npt.NDArray[np.intp], Array, Array]] = []
     for k in range(arcs.count):
         if len(todo) == 0:
             break
-        tick(0.8 * k / arcs.count)
+        tick(0.7 * k / arcs.count)
         t = arcs.sample(k)  # (2, n): one sample on each arc, at about the same |θ3|
         sol = leg.ik(pu, t)
         reach = sol.reachable & arcs.valid
-        m = np.where(arcs.valid, _margin(leg, sol.inputs), -np.inf)
-        side = np.argmax(m, axis=0)
-        lane = np.arange(len(todo))
-        better = m[side, lane] > best_m
-        best_m = np.where(better, m[side, lane], best_m)
-        best_t = np.where(better, t[side, lane], best_t)
-        best_side = np.where(better, side, best_side)
+        margins[:, k, col] = np.where(arcs.valid, _margin(leg, sol.inputs), -np.inf)
         hit = reach.any(axis=0)
         if not hit.any():
             continue
@@ -384,7 +384,7 @@ def _search_free(
             lo = t[s, sel] - arcs.spacing[s, sel] if k > 0 else t[s, sel]
             brackets.append((todo[sel], lo, t[s, sel]))
         keep = ~hit
-        todo, pu, best_m, best_t, best_side = (x[keep] for x in (todo, pu, best_m, best_t, best_side))
+        todo, pu, col = todo[keep], pu[keep], col[keep]
         arcs = arcs.take(keep)
     if brackets:
         idx = np.concatenate([b[0] for b in brackets])
@@ -392,31 +392,66 @@ def _search_free(
         hi = np.concatenate([b[2] for b in brackets])
         hi = _bisect_reachable(leg, p[idx], lo, hi, _BISECT_FREE)
         _keep_nearest_zero(theta, idx, hi)
-    tick(0.85)
-    # Narrow windows between samples. The window's peak lies within half a spacing of some
-    # sample, whose margin is then at least −LIPSCHITZ · spacing / 2.
-    lane = np.arange(len(todo))
-    du = np.abs(arcs.spacing[best_side, lane])
-    cand = best_m > -0.5 * LIPSCHITZ * du
-    if cand.any():
-        cols = np.flatnonzero(cand)
-        idx, tc, dc, sc = todo[cols], best_t[cols], du[cols], best_side[cols]
-        c_lo, c_hi = arcs.clip_lo[sc, cols], arcs.clip_hi[sc, cols]
-        x0 = np.clip(tc - dc, c_lo, c_hi)
-        x1 = np.clip(tc + dc, c_lo, c_hi)
-        found = _golden_reach(leg, p[idx], x0, x1)
-        got = ~np.isnan(found)
-        if got.any():
-            # Every sample missed these points: the one nearer zero than the hit bounds the window.
-            f, cols = found[got], cols[got]
-            # The hit's own arc: row 0 where it lies on the upward side of that row's start.
-            sides = np.where((f >= arcs.start[0, cols]) | ~arcs.valid[1, cols], 0, 1)
-            start, spacing = arcs.start[sides, cols], arcs.spacing[sides, cols]
-            steps = np.floor((f - start) / np.where(spacing == 0.0, np.inf, spacing))
-            lo = start + np.clip(steps, 0.0, arcs.count - 1) * spacing
-            theta[idx[got]] = _bisect_reachable(leg, p[idx[got]], lo, f, _BISECT_FREE)
+    tick(0.75)
+    # Narrow windows between samples, for the points no sample reaches.
+    if len(todo):
+        idx, lo, hi = _windows(leg, p[todo], margins[:, :, col], all_arcs.take(col), tick)
+        if len(idx):
+            hi = _bisect_reachable(leg, p[todo[idx]], lo, hi, _BISECT_FREE)
+            _keep_nearest_zero(theta, todo[idx], hi)
     tick(1.0)
     return theta, at_zero
+
+
+def _windows(
+    leg: Leg, p: Array, margins: Array, arcs: _Arcs, tick: _Ticker
+) -> tuple[npt.NDArray[np.intp], Array, Array]:
+    """Branch and bound for feasible θ3 windows narrower than the sample spacing.
+
+    A LIPSCHITZ-continuous margin can reach 0 between two samples a, b only if
+    `(m_a + m_b)/2 + LIPSCHITZ·|b − a|/2 ≥ 0`. Such intervals are halved, the midpoint
+    tested, and the halves that still pass kept, until a midpoint reaches the point or no
+    interval is left. Returns (point, θ3 of an end that did not reach, θ3 that did) per find.
+    """
+    s_, k_, i_ = np.nonzero(
+        0.5 * (margins[:, :-1] + margins[:, 1:]) + 0.5 * LIPSCHITZ * np.abs(arcs.spacing)[:, None, :] >= 0.0
+    )
+    ia = arcs.start[s_, i_] + k_ * arcs.spacing[s_, i_]
+    ib = ia + arcs.spacing[s_, i_]
+    ma, mb = margins[s_, k_, i_], margins[s_, k_ + 1, i_]
+    found_i: list[npt.NDArray[np.intp]] = []
+    found_lo: list[Array] = []
+    found_hi: list[Array] = []
+    best = np.full(len(p), np.inf)  # |θ3| of the nearest find so far, per point
+    for level in range(_WINDOW_LEVELS):
+        if len(i_) == 0:
+            break
+        tick(0.75 + 0.25 * level / _WINDOW_LEVELS)
+        mid = 0.5 * (ia + ib)
+        sol = leg.ik(p[i_], mid)
+        mm = _margin(leg, sol.inputs)
+        hit = sol.reachable
+        if hit.any():
+            # The end nearer zero did not reach the point: the window's edge lies in between.
+            near_a = np.abs(ia[hit]) <= np.abs(ib[hit])
+            found_i.append(i_[hit])
+            found_lo.append(np.where(near_a, ia[hit], ib[hit]))
+            found_hi.append(mid[hit])
+            np.minimum.at(best, i_[hit], np.abs(mid[hit]))
+        half = 0.5 * LIPSCHITZ * 0.5 * np.abs(ib - ia)
+        # Both halves; keep those that may still hold a window nearer zero than any find.
+        i2 = np.concatenate([i_, i_])
+        a2 = np.concatenate([ia, mid])
+        b2 = np.concatenate([mid, ib])
+        ma2 = np.concatenate([ma, mm])
+        mb2 = np.concatenate([mm, mb])
+        live = np.concatenate([~hit, ~hit]) & (0.5 * (ma2 + mb2) + np.concatenate([half, half]) >= 0.0)
+        live &= np.minimum(np.abs(a2), np.abs(b2)) < best[i2]
+        i_, ia, ib, ma, mb = i2[live], a2[live], b2[live], ma2[live], mb2[live]
+    if not found_i:
+        empty = np.zeros(0)
+        return np.zeros(0, dtype=np.intp), empty, empty
+    return np.concatenate(found_i), np.concatenate(found_lo), np.concatenate(found_hi)
 
 
 def _bisect_reachable(leg: Leg, p: Array, lo: Array, hi: Array, steps: int) -> Array:
@@ -475,48 +510,60 @@ def _search_channel3(
     n = len(p)
     a, ok = _lateral(leg, p)
     arcs = _arcs(a, theta3_range, theta3_step)
-    k = np.arange(arcs.count)[None, :, None]
-    t = arcs.start[:, None, :] + k * arcs.spacing[:, None, :]  # (2, count, n)
+    count = arcs.count
+    k = np.arange(count)[:, None]
+    # One ordered sequence per point: the lower arc from its far end up to zero, the upper
+    # arc from zero up, then the lower arc's far end once more, one turn on (the wrap at ±π).
+    lower = (arcs.start[1] + k * arcs.spacing[1])[::-1]
+    upper = arcs.start[0] + k * arcs.spacing[0]
+    whole = theta3_range[1] - theta3_range[0] >= 2.0 * math.pi
+    t = np.concatenate([lower, upper, lower[:1] + 2.0 * math.pi])  # (2·count + 1, n)
+    valid = (
+        np.concatenate(
+            [
+                np.broadcast_to(arcs.valid[1], (count, n)),
+                np.broadcast_to(arcs.valid[0], (count, n)),
+                arcs.valid[1][None],
+            ]
+        )
+        & ok
+    )
     sol = leg.ik(p, t)
-    valid = (arcs.valid & ok)[:, None, :]
     q3 = np.where(valid, sol.inputs[..., 2], np.nan)
     m = np.where(valid, _margin(leg, sol.inputs), -np.inf)
-    du = np.abs(arcs.spacing)[:, None, :]
     tick(0.5)
-    bound = LIPSCHITZ * du  # q3 and m change by at most this per spacing
+    # Neighbouring samples form an interval, except across the gap of the lateral bound and,
+    # unless θ3 may take any value, across ±π.
+    joined = arcs.clip_lo[0] < 0.0  # the arcs meet at zero
+    pair = np.ones((2 * count, n), dtype=bool)
+    pair[count - 1] = joined
+    pair[2 * count - 1] = joined & whole
+    width = np.abs(t[1:] - t[:-1])
+    bound = LIPSCHITZ * width  # q3 and m change by at most this across an interval
+    q_lo, q_hi = q3[:-1], q3[1:]
+    room = pair & (0.5 * (m[:-1] + m[1:]) + 0.5 * bound >= 0.0)
     lo_list: list[Array] = []
     hi_list: list[Array] = []
     idx_list: list[npt.NDArray[np.intp]] = []
-    # Sign changes of q3 between neighbours whose margins leave room for a reachable root.
-    q_lo, q_hi = q3[:, :-1], q3[:, 1:]
-    room = 0.5 * (m[:, :-1] + m[:, 1:]) + 0.5 * bound[:, :1] >= 0.0
-    change = (np.sign(q_lo) != np.sign(q_hi)) & np.isfinite(q_lo) & np.isfinite(q_hi) & room
-    s_, k_, i_ = np.nonzero(change)
-    lo_list.append(t[s_, k_, i_])
-    hi_list.append(t[s_, k_ + 1, i_])
-    idx_list.append(i_)
-    # Local extrema of q3 that come near zero without a sign change: two close roots may hide.
-    mid = q3[:, 1:-1]
     with np.errstate(invalid="ignore"):
-        near = (
-            (np.abs(mid) < bound[:, :1])
-            & (np.abs(mid) <= np.abs(q3[:, :-2]))
-            & (np.abs(mid) <= np.abs(q3[:, 2:]))
-            & (np.sign(q3[:, :-2]) == np.sign(mid))
-            & (np.sign(q3[:, 2:]) == np.sign(mid))
-            & (m[:, 1:-1] + bound[:, :1] >= 0.0)
-        )
-    s_, k_, i_ = np.nonzero(near)
+        # Sign changes of q3 where the margin leaves room for a reachable root.
+        change = (np.sign(q_lo) != np.sign(q_hi)) & np.isfinite(q_lo) & np.isfinite(q_hi) & room
+        # Two roots may hide between neighbours of one sign: q3 can only dip to zero there if
+        # (|q_a| + |q_b|)/2 ≤ LIPSCHITZ·width/2. Minimise sign·q3 in such intervals.
+        dip = (np.sign(q_lo) == np.sign(q_hi)) & (0.5 * (np.abs(q_lo) + np.abs(q_hi)) <= 0.5 * bound) & room
+    j_, i_ = np.nonzero(change)
+    lo_list.append(t[j_, i_])
+    hi_list.append(t[j_ + 1, i_])
+    idx_list.append(i_)
+    j_, i_ = np.nonzero(dip)
     if len(i_):
-        sgn = np.sign(q3[s_, k_ + 1, i_])
+        sgn = np.sign(q3[j_, i_])
         pp = p[i_]
-        xs, fs = _golden(
-            lambda th: -sgn * leg.ik(pp, th).inputs[..., 2], t[s_, k_, i_], t[s_, k_ + 2, i_], _GOLDEN
-        )
+        xs, fs = _golden(lambda th: -sgn * leg.ik(pp, th).inputs[..., 2], t[j_, i_], t[j_ + 1, i_], _GOLDEN)
         best = np.argmax(np.nan_to_num(fs, nan=-np.inf), axis=0)
         lane = np.arange(len(i_))
         crossed = fs[best, lane] >= 0.0
-        lo_list.append(t[s_, k_ + 1, i_][crossed])
+        lo_list.append(t[j_, i_][crossed])
         hi_list.append(xs[best, lane][crossed])
         idx_list.append(i_[crossed])
     tick(0.7)
@@ -649,8 +696,11 @@ def _cover_of(leg: Leg) -> _Cover:
 
 def _free_level(
     leg: Leg, step: float, theta3_step: float, levels: int, tick: _Ticker, lo: float, hi: float
-) -> tuple[npt.NDArray[np.int64], Array, npt.NDArray[np.bool_]]:
-    """(indices in V_free, θ3 nearest zero, reachable at θ3 = 0) at `step`, through `levels` coarser."""
+) -> tuple[npt.NDArray[np.int64], Array, npt.NDArray[np.bool_], int]:
+    """(indices in V_free, θ3 nearest zero, reachable at θ3 = 0, points tested) at `step`.
+
+    `levels` coarser levels come first; each finer one tests only their boundary cells.
+    """
     key = _key(leg, step, theta3_step, "free")
     with _memory_lock:
         hit = _memory.get(key)
@@ -660,7 +710,7 @@ def _free_level(
     if levels > 0:
         # Each coarser level costs about an eighth: give it that share of the progress bar.
         split = lo + (hi - lo) / 8.0
-        coarse_idx, _, _ = _free_level(leg, 2.0 * step, theta3_step, levels - 1, tick, lo, split)
+        coarse_idx, *_ = _free_level(leg, 2.0 * step, theta3_step, levels - 1, tick, lo, split)
         candidates = _refined_candidates(coarse_idx)
         lo = split
     else:
@@ -675,7 +725,7 @@ def _free_level(
             leg, candidates[sl] * step, cover.theta3_range, theta3_step, tick
         )
     inside = ~np.isnan(theta)
-    result = (candidates[inside], theta[inside], at_zero[inside])
+    result = (candidates[inside], theta[inside], at_zero[inside], len(candidates))
     with _memory_lock:
         _memory[key] = result
     return result
@@ -743,14 +793,14 @@ def compute(
     tick = _Ticker(progress, cancel)
     tick(0.0)
     share = 1.0 if reading == "theta3" else 0.5
-    idx, theta, at_zero = _free_level(leg, step, theta3_step, _levels(leg, step), tick, 0.0, share)
+    idx, theta, at_zero, tested = _free_level(leg, step, theta3_step, _levels(leg, step), tick, 0.0, share)
     points = idx * step
     if reading == "theta3":
         fixed = at_zero
     else:
         theta3_range = _cover_of(leg).theta3_range
         fixed = np.empty(len(points), dtype=bool)
-        size = _CHUNK // 32  # the scan holds (2, count, size) arrays
+        size = _CHUNK // 16  # the scan holds (2, count, size) arrays
         chunks = range(0, len(points), size)
         for i, first in enumerate(chunks):
             tick.span(share + (1 - share) * i / len(chunks), share + (1 - share) * (i + 1) / len(chunks))
@@ -766,6 +816,7 @@ def compute(
         fixed=fixed,
         digest=_digest(leg),
         elapsed_s=time.perf_counter() - began,
+        tested=tested,
     )
     with _memory_lock:
         _memory[key] = ws

@@ -164,6 +164,22 @@ def test_slew_limited_on_the_host(board: SimBoard) -> None:
         assert len(sent) >= 400 / 20  # 400 µs at 20 µs a frame
 
 
+def test_set_leg_sends_new_config(bridge: Bridge, board: SimBoard, tmp_path: Path) -> None:
+    from app.hardware.calibration import save_calibration
+
+    path = tmp_path / "leg.toml"
+    path.write_text(default_leg_path().read_text())
+    connect_and_arm(bridge, board)
+    bridge.command([0.0, 0.0, 0.0, 0.0])
+    board.wait_for(lambda s: s.applied_us == (1500.0,) * 4, TIMEOUT)
+    bridge.set_leg(Leg(save_calibration(path, 2, trim_us=40.0, direction=-1)))
+    s = board.wait_for(lambda s: s.frames.get("CONFIG") == 2, TIMEOUT)
+    assert s.config is not None and s.config.home_q == (6000, 6160, 6000, 6000)
+    bridge.command(np.radians([0.0, 10.0, 0.0, 0.0]))
+    board.wait_for(lambda s: np.allclose(s.applied_us, (1500.0, 1540.0 - 111.11, 1500.0, 1500.0)), TIMEOUT)
+    assert bridge.status().armed
+
+
 def test_nan_is_refused_and_the_target_held(bridge: Bridge, board: SimBoard) -> None:
     connect_and_arm(bridge, board)
     assert bridge.command([0.1, 0.0, 0.0, 0.0])

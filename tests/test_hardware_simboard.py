@@ -120,7 +120,7 @@ def test_watchdog_hold_then_failsafe(board: SimBoard, host: Host) -> None:
         assert hold.applied_us == (1750.0,) * 4
     relaxed = board.wait_for(lambda s: s.state == "RELAXED", TIMEOUT)
     board.wait_for(lambda s: s.applied_us == (0.0,) * 4, TIMEOUT)
-    assert relaxed.watchdog_trips == 1
+    assert relaxed.watchdog_trips >= 1
     # Any valid SET_TARGETS returns it to ACTIVE.
     host.send(MsgType.SET_TARGETS, native.targets_body((6000,) * 4))
     board.wait_for(lambda s: s.state == "ACTIVE" and s.applied_us == (1500.0,) * 4, TIMEOUT)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import trimesh
 import yourdfpy
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app.cli import main
@@ -104,6 +104,9 @@ def test_root_frame_is_the_body_frame_and_foot_at_neutral(robot):
 @given(inputs_in_stroke)
 @settings(max_examples=150, deadline=None)
 def test_closures_coincide_and_foot_matches_fk(robot, inputs):
+    # trimesh's scene graph takes a joint turned by less than 1e-8 rad for identity: such
+    # values would measure the loader, not the model (test_joints checks them exactly).
+    assume(all(v == 0.0 or abs(v) > 1e-7 for v in LEG.joint_positions(inputs).values()))
     pose(robot, LEG, inputs)
     # Within 1e-6 rad of the straight leg its plane, and so the parallelogram's axis, is
     # barely defined (its error grows as 1/sin ψ); the points still meet there.

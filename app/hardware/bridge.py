@@ -93,6 +93,63 @@ class BridgeStatus:
     """The last link error, while reconnecting."""
 
 
+@dataclasses.dataclass(frozen=True)
+class _Calibration:
+    """What the bridge enforces, derived once from a leg's calibration."""
+
+    leg: Leg
+    min_us: npt.NDArray[np.float64]
+    max_us: npt.NDArray[np.float64]
+    min_list: list[float]
+    max_list: list[float]
+    in_lo: list[float]
+    """Input angles (rad) whose pulses reach the limits, low and high per channel."""
+    in_hi: list[float]
+    min_q: npt.NDArray[np.int64]
+    """Quarter-µs limits rounded inward, so a rounded pulse can never leave [min, max]."""
+    max_q: npt.NDArray[np.int64]
+    home_us: npt.NDArray[np.float64]
+    limits: ChannelLimits
+
+    @classmethod
+    def of(cls, leg: Leg, *, slew_q: int, hold_ms: int, relax_ms: int, failsafe: Failsafe) -> _Calibration:
+        cal = leg.spec.channel.all()
+        min_us = np.array([c.min_pulse_us for c in cal], dtype=float)
+        max_us = np.array([c.max_pulse_us for c in cal], dtype=float)
+        ends = np.stack([leg.inputs_from_pulses_us(min_us), leg.inputs_from_pulses_us(max_us)])
+        min_q = np.ceil(min_us * 4.0).astype(np.int64)
+        max_q = np.floor(max_us * 4.0).astype(np.int64)
+        home_us = np.clip(leg.pulses_us(np.zeros(4)), min_us, max_us)
+        home_q = _quad(np.clip(np.rint(home_us * 4.0).astype(np.int64), min_q, max_q))
+        limits = ChannelLimits(
+            controller=_quad(c.controller_channel for c in cal),
+            min_q=_quad(min_q),
+            max_q=_quad(max_q),
+            home_q=home_q,
+            slew_q=slew_q,
+            hold_ms=hold_ms,
+            relax_ms=relax_ms,
+            failsafe=failsafe,
+        )
+        return cls(
+            leg,
+            min_us,
+            max_us,
+            min_us.tolist(),
+            max_us.tolist(),
+            ends.min(axis=0).tolist(),
+            ends.max(axis=0).tolist(),
+            min_q,
+            max_q,
+            home_us,
+            limits,
+        )
+
+    def quarter(self, pulses_us: npt.NDArray[np.float64]) -> tuple[int, int, int, int]:
+        """Pulses µs → quarter-µs, rounded and clamped to the limits."""
+        return _quad(np.clip(np.rint(pulses_us * 4.0).astype(np.int64), self.min_q, self.max_q))
+
+
 class Bridge:
     """Streams servo pulses for `leg` to a board; see the module docstring.
 
@@ -119,29 +176,19 @@ class Bridge:
             raise ValueError(f"rate_hz must be in [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}], got {rate_hz}")
         if not slew_us_per_s >= 0:
             raise ValueError(f"slew_us_per_s must be >= 0, got {slew_us_per_s}")
-        self._leg = leg
         self._rate_hz = float(rate_hz)
         self._period = 1.0 / self._rate_hz
         self._slew_step_us = slew_us_per_s / self._rate_hz if slew_us_per_s > 0 else math.inf
         self._reconnect_s = reconnect_s
-        cal = leg.spec.channel.all()
-        self._min_us = np.array([c.min_pulse_us for c in cal], dtype=float)
-        self._max_us = np.array([c.max_pulse_us for c in cal], dtype=float)
-        self._min_list, self._max_list = self._min_us.tolist(), self._max_us.tolist()
-        # Quarter-µs limits rounded inward, so a rounded pulse can never leave [min, max].
-        self._min_q = np.ceil(self._min_us * 4.0).astype(np.int64)
-        self._max_q = np.floor(self._max_us * 4.0).astype(np.int64)
-        self._home_us = np.clip(leg.pulses_us(np.zeros(4)), self._min_us, self._max_us)
-        self._limits = ChannelLimits(
-            controller=_quad(c.controller_channel for c in cal),
-            min_q=_quad(self._min_q),
-            max_q=_quad(self._max_q),
-            home_q=self._quarter(self._home_us),
+        self._board = dict(
             slew_q=min(0xFFFF, round(slew_us_per_s * 0.020 * 4.0)),
             hold_ms=int(hold_ms),
             relax_ms=int(relax_ms),
             failsafe=Failsafe(failsafe),
         )
+        # Everything derived from the calibration, swapped as one object (see set_leg).
+        self._cal = _Calibration.of(leg, **self._board)
+        self._reconfigure = False
 
         self._lock = threading.Lock()
         self._wake_r, self._wake_w = os.pipe()
@@ -168,6 +215,7 @@ class Bridge:
         self._off_pending = False
         self._arm_token: int | None = None
         self._connected = False
+        self._link_up = False
         self._error: str | None = None
         self._sticky: list[str] = []
         self._reset_counters()
@@ -181,7 +229,34 @@ class Bridge:
     @property
     def limits(self) -> ChannelLimits:
         """The calibrated limits the bridge enforces, in quarter-µs."""
-        return self._limits
+        return self._cal.limits
+
+    def set_leg(self, leg: Leg) -> None:
+        """Use `leg`'s calibration from now on (after `save_calibration`), staying connected.
+
+        The board gets a fresh CONFIG (new limits and home), and the pending target is clamped
+        to the new limits at once.
+
+        Raises:
+            HardwareError: the connected protocol cannot address the new channel mapping.
+        """
+        cal = _Calibration.of(leg, **self._board)
+        with self._lock:
+            protocol = self._protocol if self._connected else None
+        if protocol is not None:
+            try:
+                make_driver(protocol, cal.limits, rate_hz=self._rate_hz)
+            except ValueError as exc:
+                raise HardwareError(str(exc)) from None
+        with self._lock:
+            self._cal = cal
+            if self._target_us is not None:
+                self._target_us = tuple(
+                    min(max(p, lo), hi)
+                    for p, lo, hi in zip(self._target_us, cal.min_list, cal.max_list, strict=True)
+                )
+            self._reconfigure = True
+        self._wake()
 
     def connect(self, port: str, *, protocol: str = "native", baud: int = 115200) -> None:
         """Open `port` (a path or pyserial URL) and start streaming, disarmed.
@@ -193,7 +268,7 @@ class Bridge:
         if protocol not in PROTOCOLS:
             raise HardwareError(f"unknown protocol {protocol!r} (choose from {', '.join(PROTOCOLS)})")
         try:
-            driver = make_driver(protocol, self._limits, rate_hz=self._rate_hz)
+            driver = make_driver(protocol, self._cal.limits, rate_hz=self._rate_hz)
         except ValueError as exc:
             raise HardwareError(str(exc)) from None
         self.disconnect()
@@ -220,6 +295,8 @@ class Bridge:
             self._wake()
             thread.join(timeout=5.0)
             self._thread = None
+        with self._lock:
+            self._link_up = False
         self._detach()
         with self._lock:
             self._connected = False
@@ -248,7 +325,7 @@ class Bridge:
             HardwareError: not connected (or the link is down and reconnecting).
         """
         with self._lock:
-            if not self._connected or self._ser is None:
+            if not self._connected or not self._link_up:
                 raise HardwareError("cannot arm: no board connected")
             self._armed = True
             self._estop = False
@@ -282,10 +359,12 @@ class Bridge:
             with self._lock:
                 self._rejected += 1
             return False
-        with np.errstate(over="ignore", invalid="ignore"):
-            pulses = self._leg.pulses_us(q)
-            clamped = bool(np.any(np.abs(self._leg.inputs_from_pulses_us(pulses) - q) > 1e-9))
-        return self._set_target(pulses.tolist(), clamped)
+        # Inputs beyond the angles that map onto the pulse limits are clamped there first: the
+        # pulses are the same (the map is monotonic) and huge inputs cannot overflow.
+        cal = self._cal
+        inside = [min(max(v, lo), hi) for v, lo, hi in zip(q, cal.in_lo, cal.in_hi, strict=True)]
+        pulses = cal.leg.pulses_us(inside)
+        return self._set_target(pulses.tolist(), inside != q)
 
     def command_pulses_us(self, pulses_us: Sequence[float] | npt.ArrayLike) -> bool:
         """Set the newest target directly in µs (channels 1..4), still clamped; returns at once."""
@@ -301,7 +380,7 @@ class Bridge:
         now = time.monotonic()
         with self._lock:
             driver = self._driver
-            reconnecting = self._connected and self._ser is None
+            reconnecting = self._connected and not self._link_up
             connected = self._connected and not reconnecting
             telem = self._telem
             board_state = None if telem is None else _state_name(telem.state)
@@ -375,18 +454,15 @@ class Bridge:
     def _set_target(self, pulses_us: list[float], clamped: bool) -> bool:
         # Defence in depth: whatever the caller computed, the mailbox only holds legal pulses.
         # (Plain floats: four numbers are cheaper in Python than in numpy.)
+        cal = self._cal
         safe = tuple(
-            min(max(p, lo), hi) for p, lo, hi in zip(pulses_us, self._min_list, self._max_list, strict=True)
+            min(max(p, lo), hi) for p, lo, hi in zip(pulses_us, cal.min_list, cal.max_list, strict=True)
         )
         clamped = clamped or safe != tuple(pulses_us)
         with self._lock:
             self._target_us = safe
             self._clamp_hits += int(clamped)
         return True
-
-    def _quarter(self, pulses_us: npt.NDArray[np.float64]) -> tuple[int, int, int, int]:
-        q = np.clip(np.rint(pulses_us * 4.0).astype(np.int64), self._min_q, self._max_q)
-        return _quad(q)
 
     def _reset_counters(self) -> None:
         self._sent = self._dropped = self._clamp_hits = self._rejected = self._reconnects = 0
@@ -404,7 +480,7 @@ class Bridge:
             os.write(self._wake_w, b"!")
 
     # ------------------------------------------------------------------ sender thread
-    def _attach(self, ser: serial.Serial, driver: Driver) -> None:
+    def _attach(self, ser: serial.Serial, driver: Driver, *, reconnect: bool = False) -> None:
         self._ser, self._driver = ser, driver
         self._pending = b""
         self._out_us = None
@@ -415,6 +491,11 @@ class Bridge:
             self._telem = None
             self._last_rx = None
             self._rtts.clear()
+            if reconnect:
+                self._reconnects += 1
+                self._error = None
+                self._sticky = ["reconnected: arm again to resume"]
+            self._link_up = True
 
     def _detach(self) -> None:
         ser, self._ser = self._ser, None
@@ -433,6 +514,11 @@ class Bridge:
                     self._sleep(self._reconnect_s)
                 continue
             try:
+                with self._lock:
+                    reconfigure, self._reconfigure = self._reconfigure, False
+                if reconfigure and self._driver is not None:
+                    self._driver.limits = self._cal.limits
+                    self._hello_sent = False
                 if not self._hello_sent:
                     self._hello()
                 readable = self._wait(ser, max(0.0, next_tick - time.monotonic()))
@@ -587,17 +673,18 @@ class Bridge:
             self._write(ser, driver.off(), sent_q=(0, 0, 0, 0))
 
     def _next_pulses(self, target: tuple[float, ...] | None) -> tuple[int, int, int, int]:
+        cal = self._cal
         if self._out_us is None:
             with self._lock:
                 last = self._sent_q
             if last is not None and all(last):
                 self._out_us = np.array(last, dtype=float) / 4.0
             else:
-                self._out_us = self._home_us.copy()
+                self._out_us = cal.home_us.copy()
         goal = self._out_us if target is None else np.array(target, dtype=float)
         step = np.clip(goal - self._out_us, -self._slew_step_us, self._slew_step_us)
-        self._out_us = np.clip(self._out_us + step, self._min_us, self._max_us)
-        return self._quarter(self._out_us)
+        self._out_us = np.clip(self._out_us + step, cal.min_us, cal.max_us)
+        return cal.quarter(self._out_us)
 
     def _write(self, ser: serial.Serial, out: Outgoing, *, sent_q: tuple[int, ...] | None = None) -> None:
         n = _write_some(ser, out.data)
@@ -617,9 +704,10 @@ class Bridge:
         self._pending = self._pending[n:]
 
     def _lost(self, exc: BaseException) -> None:
-        self._detach()
         driver = self._driver
         with self._lock:
+            # One step for status(): the link is down, disarmed, with the reason.
+            self._link_up = False
             if driver is not None:
                 self._old_decode_errors += driver.decode_errors
             self._driver = None
@@ -628,6 +716,7 @@ class Bridge:
             self._telem = None
             self._sent_q = None
             self._rtts.clear()
+        self._detach()
         self._pending = b""
 
     def _reopen(self) -> bool:
@@ -641,12 +730,8 @@ class Bridge:
             with self._lock:
                 self._error = str(exc)
             return False
-        driver = make_driver(protocol, self._limits, rate_hz=self._rate_hz)
-        self._attach(ser, driver)
-        with self._lock:
-            self._reconnects += 1
-            self._error = None
-            self._sticky = ["reconnected: arm again to resume"]
+        driver = make_driver(protocol, self._cal.limits, rate_hz=self._rate_hz)
+        self._attach(ser, driver, reconnect=True)
         return True
 
     def _shutdown(self) -> None:
