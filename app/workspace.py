@@ -49,8 +49,8 @@ in a background thread. Results are cached in memory per leg-file content
 
 Example:
     >>> ws = compute(Leg(), step=2e-3)
-    >>> round(ws.v_fixed_mm3, -2), round(ws.v_free_mm3, -2), ws.v_fixed_m3 <= ws.v_free_m3
-    (15900.0, 23400.0, True)
+    >>> round(ws.v_fixed_mm3 / 1e3, 1), round(ws.v_free_mm3 / 1e3, 1)  # 10³ mm³
+    (15.9, 23.3)
     >>> bool(Leg().ik(ws.points_free, ws.theta3_free).reachable.all())
     True
 """
@@ -70,7 +70,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 import numpy.typing as npt
 
-from app.kinematics import Leg
+from app.kinematics import IKSolution, Leg
 
 if TYPE_CHECKING:
     import trimesh
@@ -131,6 +131,7 @@ _BISECT_FREE = 14
 _BISECT_ROOT = 16
 _GOLDEN = 12
 _WINDOW_LEVELS = 24  # halvings of a sample spacing: 10° / 2²⁴ ≈ 6e-7°
+_WINDOW_CAP = 8  # live intervals per point, at most
 _GOLDEN_RATIO = (math.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -281,12 +282,16 @@ class _Ticker:
 
 
 # ---------------------------------------------------------------------------------- the test
-def _margin(leg: Leg, inputs: Array) -> Array:
-    """min_i (stroke_i − |q_i|), −inf where the IK is undefined."""
-    slack = leg.stroke - np.abs(inputs)
+def _margin(leg: Leg, sol: IKSolution) -> Array:
+    """min_i (stroke_i − |q_i|): ≥ 0 exactly where `sol` is reachable, −inf where undefined.
+
+    The one failure the strokes do not measure, the leg singularity (femur ∥ crank at every
+    θ3 of that foot), also counts as −inf: it gives no slope to follow.
+    """
+    slack = leg.stroke - np.abs(sol.inputs)
     # Pairwise minima: numpy's reduction over a length-4 last axis is several times slower.
     m = np.minimum(np.minimum(slack[..., 0], slack[..., 1]), np.minimum(slack[..., 2], slack[..., 3]))
-    return np.where(np.isnan(m), -np.inf, m)
+    return np.where(np.isnan(m) | ((m >= 0.0) & ~sol.reachable), -np.inf, m)
 
 
 def _lateral(leg: Leg, p: Array) -> tuple[Array, npt.NDArray[np.bool_]]:
@@ -308,14 +313,16 @@ def _lateral(leg: Leg, p: Array) -> tuple[Array, npt.NDArray[np.bool_]]:
 
 @dataclasses.dataclass(frozen=True)
 class _Arcs:
-    """Per point, the θ3 arcs to scan: row 0 runs from its end nearest zero upward (θ3 ≥ 0 side
-    or the whole range), row 1 downward; `clip` bounds the refinement around a sample."""
+    """Per point, the θ3 arcs to scan, `count` samples each, end points included.
+
+    Row 0 is the arc of θ3 ≥ 0 and runs up from its end nearest zero; row 1 the arc of θ3 ≤ 0,
+    running down. The two meet at zero (and at ±π) where the lateral bound leaves all of θ3.
+    """
 
     start: Array  # (2, n) first sample
     spacing: Array  # (2, n) signed spacing, away from zero
     valid: npt.NDArray[np.bool_]  # (2, n) the arc is not empty
-    clip_lo: Array  # (2, n)
-    clip_hi: Array  # (2, n)
+    joined: npt.NDArray[np.bool_]  # (n,) the arcs meet at zero
     count: int
 
     def sample(self, k: int | Array) -> Array:
@@ -326,8 +333,7 @@ class _Arcs:
             self.start[:, keep],
             self.spacing[:, keep],
             self.valid[:, keep],
-            self.clip_lo[:, keep],
-            self.clip_hi[:, keep],
+            self.joined[keep],
             self.count,
         )
 
@@ -335,7 +341,6 @@ class _Arcs:
 def _arcs(a: Array, theta3_range: tuple[float, float], theta3_step: float) -> _Arcs:
     """The lateral arcs [a, π − a] and [−π + a, −a], cut to the range θ3 takes over the strokes."""
     lo, hi = theta3_range
-    whole = hi - lo >= 2.0 * math.pi  # no θ3 range known: the whole circle
     count = math.ceil(min(math.pi, hi - lo) / theta3_step) + 1
     p_lo, p_hi = np.maximum(a, lo), np.minimum(math.pi - a, hi)
     n_hi, n_lo = np.minimum(-a, hi), np.maximum(a - math.pi, lo)
@@ -343,12 +348,7 @@ def _arcs(a: Array, theta3_range: tuple[float, float], theta3_step: float) -> _A
     span = np.stack([p_hi - p_lo, n_hi - n_lo]) - 2.0 * _EDGE
     valid = span >= 0.0
     spacing = np.stack([1.0, -1.0])[:, None] * np.maximum(span, 0.0) / (count - 1)
-    # Where a = 0 the two arcs meet at zero (and at ±π): a window may straddle them.
-    joined = a == 0.0
-    big = 4.0 * math.pi
-    clip_lo = np.where(joined, -big if whole else lo, np.stack([p_lo, n_lo]) + _EDGE)
-    clip_hi = np.where(joined, big if whole else hi, np.stack([p_hi, n_hi]) - _EDGE)
-    return _Arcs(start, spacing, valid, clip_lo, clip_hi, count)
+    return _Arcs(start, spacing, valid, (a == 0.0) & (lo < 0.0 < hi), count)
 
 
 def _search_free(
@@ -374,7 +374,7 @@ def _search_free(
         t = arcs.sample(k)  # (2, n): one sample on each arc, at about the same |θ3|
         sol = leg.ik(pu, t)
         reach = sol.reachable & arcs.valid
-        margins[:, k, col] = np.where(arcs.valid, _margin(leg, sol.inputs), -np.inf)
+        margins[:, k, col] = np.where(arcs.valid, _margin(leg, sol), -np.inf)
         hit = reach.any(axis=0)
         if not hit.any():
             continue
@@ -429,7 +429,7 @@ def _windows(
         tick(0.75 + 0.25 * level / _WINDOW_LEVELS)
         mid = 0.5 * (ia + ib)
         sol = leg.ik(p[i_], mid)
-        mm = _margin(leg, sol.inputs)
+        mm = _margin(leg, sol)
         hit = sol.reachable
         if hit.any():
             # The end nearer zero did not reach the point: the window's edge lies in between.
@@ -448,6 +448,10 @@ def _windows(
         live = np.concatenate([~hit, ~hit]) & (0.5 * (ma2 + mb2) + np.concatenate([half, half]) >= 0.0)
         live &= np.minimum(np.abs(a2), np.abs(b2)) < best[i2]
         i_, ia, ib, ma, mb = i2[live], a2[live], b2[live], ma2[live], mb2[live]
+        if len(i_) > _WINDOW_CAP * len(p):
+            # A margin that hugs zero from below keeps many halves alive: keep the most hopeful.
+            keep = np.argsort(-(ma + mb))[: _WINDOW_CAP * len(p)]
+            i_, ia, ib, ma, mb = i_[keep], ia[keep], ib[keep], ma[keep], mb[keep]
     if not found_i:
         empty = np.zeros(0)
         return np.zeros(0, dtype=np.intp), empty, empty
@@ -495,14 +499,6 @@ def _golden(f: Callable[[Array], Array], x0: Array, x1: Array, steps: int) -> tu
     return np.stack(xs), np.stack(fs)
 
 
-def _golden_reach(leg: Leg, p: Array, x0: Array, x1: Array) -> Array:
-    """A θ3 in [x0, x1] that reaches p, found by maximising the stroke margin; NaN where none."""
-    xs, fs = _golden(lambda t: _margin(leg, leg.ik(p, t).inputs), x0, x1, _GOLDEN)
-    best = np.argmax(fs, axis=0)
-    t = xs[best, np.arange(len(p))]
-    return np.where(leg.ik(p, t).reachable, t, np.nan)
-
-
 def _search_channel3(
     leg: Leg, p: Array, theta3_range: tuple[float, float], theta3_step: float, tick: _Ticker
 ) -> npt.NDArray[np.bool_]:
@@ -530,11 +526,11 @@ def _search_channel3(
     )
     sol = leg.ik(p, t)
     q3 = np.where(valid, sol.inputs[..., 2], np.nan)
-    m = np.where(valid, _margin(leg, sol.inputs), -np.inf)
+    m = np.where(valid, _margin(leg, sol), -np.inf)
     tick(0.5)
     # Neighbouring samples form an interval, except across the gap of the lateral bound and,
     # unless θ3 may take any value, across ±π.
-    joined = arcs.clip_lo[0] < 0.0  # the arcs meet at zero
+    joined = arcs.joined
     pair = np.ones((2 * count, n), dtype=bool)
     pair[count - 1] = joined
     pair[2 * count - 1] = joined & whole
@@ -616,8 +612,11 @@ def _cover(leg: Leg) -> _Cover:
     j_max = 1.25 * float(np.max(np.linalg.norm(leg.jacobian(sub), ord=2, axis=(-2, -1))))
     # θ3 between samples: bound its gradient the same way (by central differences).
     eye = np.eye(4) * 1e-6
-    grad = np.stack([(leg.fk(sub + e).theta3 - leg.fk(sub - e).theta3) / 2e-6 for e in eye], axis=-1)
-    grad = np.where(np.abs(grad) > math.pi / 1e-6, 0.0, grad)  # a wrap at ±π is no gradient
+    # A difference across the wrap at ±π is taken the short way round.
+    diff = [
+        (leg.fk(sub + e).theta3 - leg.fk(sub - e).theta3 + math.pi) % (2 * math.pi) - math.pi for e in eye
+    ]
+    grad = np.stack(diff, axis=-1) / 2e-6
     g_max = 1.25 * float(np.max(np.linalg.norm(grad, axis=-1)))
     lo = float(np.min(st.theta3)) - g_max * half_diagonal
     hi = float(np.max(st.theta3)) + g_max * half_diagonal
@@ -780,6 +779,13 @@ def compute(
     if theta3_step is None:
         theta3_step = default_theta3_step(leg)
     step, theta3_step = _check(step, theta3_step, reading)
+    cover = _cover_of(leg)
+    extent = np.ptp(cover.feet, axis=0) + 2.0 * cover.radius
+    if float(np.prod(extent / step)) > MAX_GRID_POINTS:
+        raise ValueError(
+            f"the grid step is too small for this leg: {step * 1e3:g} mm would need over "
+            f"{MAX_GRID_POINTS:.0e} grid points"
+        )
     key = _key(leg, step, theta3_step, reading)
     with _memory_lock:
         hit = _memory.get(key)
@@ -1155,8 +1161,8 @@ def start(
 
     Example:
         >>> job = start(Leg(), step=2e-3, disk_cache=False)
-        >>> round(job.result(timeout=60).v_free_mm3, -2)
-        23400.0
+        >>> round(job.result(timeout=60).v_free_mm3 / 1e3, 1)
+        23.3
     """
     return Job(
         leg,

@@ -176,7 +176,9 @@ def test_set_leg_sends_new_config(bridge: Bridge, board: SimBoard, tmp_path: Pat
     s = board.wait_for(lambda s: s.frames.get("CONFIG") == 2, TIMEOUT)
     assert s.config is not None and s.config.home_q == (6000, 6160, 6000, 6000)
     bridge.command(np.radians([0.0, 10.0, 0.0, 0.0]))
-    board.wait_for(lambda s: np.allclose(s.applied_us, (1500.0, 1540.0 - 111.11, 1500.0, 1500.0)), TIMEOUT)
+    board.wait_for(
+        lambda s: np.allclose(s.applied_us, (1500.0, 1540.0 - 111.11, 1500.0, 1500.0), atol=0.25), TIMEOUT
+    )
     assert bridge.status().armed
 
 

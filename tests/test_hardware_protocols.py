@@ -189,6 +189,14 @@ def test_drivers_map_channels() -> None:
         make_driver("dynamixel", limits, rate_hz=50)
 
 
+def test_protocol_names_agree() -> None:
+    from app.commands.simboard import PROTOCOL_CHOICES
+    from app.hardware import PROTOCOL_NAMES
+    from app.hardware.drivers import PROTOCOLS
+
+    assert tuple(PROTOCOLS) == PROTOCOL_NAMES == PROTOCOL_CHOICES
+
+
 def test_protocol_warnings() -> None:
     limits = ChannelLimits.uniform()
     assert make_driver("native", limits, rate_hz=50).warnings == ()

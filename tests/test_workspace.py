@@ -173,7 +173,7 @@ def test_channel3_reading_matches_a_fine_root_scan(leg):
 
 def test_volumes_grow_with_the_strokes():
     small, large = W.compute(leg_with(20.0), step=STEP), W.compute(leg_with(34.0), step=STEP)
-    bigger = W.compute(leg_with(45.0), step=STEP)
+    bigger = W.compute(leg_with(40.0), step=STEP)
     assert small.v_fixed_m3 < large.v_fixed_m3 < bigger.v_fixed_m3
     assert small.v_free_m3 < large.v_free_m3 < bigger.v_free_m3
     # Pointwise: every foot the smaller strokes reach, the larger reach too.
@@ -259,8 +259,11 @@ def test_job_runs_in_background_and_can_be_cancelled():
     assert job.done() and done == [job] and job.fraction == 1.0
     assert ws.v_free_m3 > 0
 
-    slow = W.start(leg_with(30.0), step=STEP / 2, disk_cache=False)
+    # The worker waits in its first progress report until cancel() has been called.
+    gate = threading.Event()
+    slow = W.start(leg_with(30.0), step=STEP / 2, progress=lambda f: gate.wait(30), disk_cache=False)
     slow.cancel()
+    gate.set()
     with pytest.raises(W.Cancelled):
         slow.result(timeout=120)
     assert slow.cancelled

@@ -125,20 +125,51 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
     period_ms = 1e3 / RATE_HZ
     call_us = statistics.median(calls) * 1e6
     sync_call_us = statistics.median(sync_calls) * 1e6
+    one_tick, two_ticks = period_ms + wire_ms, 2 * period_ms + wire_ms
+    speedup = sync_call_us / call_us
     return [
-        Figure("hw_frames_per_s", f"bridge frames/s reaching the board (set {RATE_HZ:g} Hz, 115200 baud)",
-               frames_per_s, "1/s", f">= {0.95 * RATE_HZ:g}", frames_per_s >= 0.95 * RATE_HZ),
-        Figure("hw_wire_frames_per_s", f"wire limit: {frame_bytes}-byte frame at 115200 baud",
-               1e3 / wire_ms, "1/s"),
+        Figure(
+            "hw_frames_per_s",
+            f"bridge frames/s reaching the board (set {RATE_HZ:g} Hz, 115200 baud)",
+            frames_per_s,
+            "1/s",
+            f">= {0.95 * RATE_HZ:g}",
+            frames_per_s >= 0.95 * RATE_HZ,
+        ),
+        Figure(
+            "hw_wire_frames_per_s",
+            f"wire limit: {frame_bytes}-byte frame at 115200 baud",
+            1e3 / wire_ms,
+            "1/s",
+        ),
         Figure("hw_sync_frames_per_s", "baseline: synchronous write + wait for TELEM", sync_fps, "1/s"),
-        Figure("hw_latency_median_ms", "command → board latency, median", median_ms, "ms",
-               f"<= {period_ms + wire_ms:.1f} (one tick + wire)", median_ms <= period_ms + wire_ms),
-        Figure("hw_latency_p99_ms", "command → board latency, p99", p99_ms, "ms",
-               f"<= {2 * period_ms + wire_ms:.1f} (two ticks + wire)", p99_ms <= 2 * period_ms + wire_ms),
+        Figure(
+            "hw_latency_median_ms",
+            "command → board latency, median",
+            median_ms,
+            "ms",
+            f"<= {one_tick:.1f} (one tick + wire)",
+            median_ms <= one_tick,
+        ),
+        Figure(
+            "hw_latency_p99_ms",
+            "command → board latency, p99",
+            p99_ms,
+            "ms",
+            f"<= {two_ticks:.1f} (two ticks + wire)",
+            p99_ms <= two_ticks,
+        ),
         Figure("hw_latency_over_wire", "median latency / wire time of one frame", median_ms / wire_ms, "x"),
-        Figure("hw_command_call_us", "caller cost of bridge.command_pulses_us(), median", call_us, "µs",
-               "<= 100", call_us <= 100),
-        Figure("hw_sync_call_us", "baseline: caller blocked per synchronous frame, median", sync_call_us, "µs"),
-        Figure("hw_caller_speedup", "synchronous caller cost / bridge caller cost", sync_call_us / call_us, "x",
-               ">= 10", sync_call_us / call_us >= 10),
-    ]  # fmt: skip
+        Figure(
+            "hw_command_call_us",
+            "caller cost of bridge.command_pulses_us(), median (board simulated in-process)",
+            call_us,
+            "µs",
+            "<= 100",
+            call_us <= 100,
+        ),
+        Figure(
+            "hw_sync_call_us", "baseline: caller blocked per synchronous frame, median", sync_call_us, "µs"
+        ),
+        Figure("hw_caller_speedup", "synchronous / bridge caller cost", speedup, "x", ">= 10", speedup >= 10),
+    ]

@@ -238,20 +238,31 @@ def _off_this_core() -> Iterator[None]:
 
 
 def _open_pages(browser, url: str, n: int) -> list:
+    # One at a time: pages loading together contend for the software renderer and take longer.
     pages = []
     for _ in range(n):
-        context = browser.new_context(viewport=VIEWPORT)  # one window each: none is a hidden tab
+        context = browser.new_context(viewport=VIEWPORT)  # a window each: none is a hidden tab
         context.add_init_script(_PAGE_HOOK)
         page = context.new_page()
         page.goto(url)
-        pages.append(page)
-    for page in pages:
         page.wait_for_function(
             "() => window.__viserMutable && window.__viserMutable.nodeRefFromName['/target']",
             timeout=120_000,
         )
-    time.sleep(0.5)  # the first scene replay settles
+        _settle(page)
+        pages.append(page)
     return pages
+
+
+def _settle(page, *, timeout_s: float = 30.0) -> None:
+    """Wait until the page draws two frames within 0.2 s: it has worked through the scene replay."""
+    deadline = time.monotonic() + timeout_s
+    two_frames = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))"
+    while time.monotonic() < deadline:
+        t0 = time.monotonic()
+        page.evaluate(two_frames)
+        if time.monotonic() - t0 < 0.2:
+            return
 
 
 def _one_client_cost(app, *, events: int) -> list[Figure]:
@@ -301,11 +312,13 @@ def _drive(app, pages: list, seconds: float) -> list[Figure]:
             "() => { const B = window.__bench; B.delivered = []; B.shown = []; B.frames = 0; B.run = true; }"
         )
     n = int(seconds * RATE_HZ)
-    sent = np.empty(n)
+    sent = np.full(n, np.nan)
+    slip = 0.0
     index: dict[tuple[int, int, int], int] = {}
     start = time.monotonic() + 0.05
-    for k in range(n):
+    for k in range(1, n):  # path(0) is where the foot already is: the pages show it already
         _sleep_until(start + k / RATE_HZ)
+        slip = max(slip, time.monotonic() - start - k / RATE_HZ)
         target = path(k / RATE_HZ)
         # The marker shows the target exactly: the page receives these very doubles.
         index[_key([float(c) * MM for c in target])] = k
@@ -313,7 +326,7 @@ def _drive(app, pages: list, seconds: float) -> list[Figure]:
         app._on_drag("update", target)
     time.sleep(0.5)  # the last updates arrive
     app._on_drag("end", path(n / RATE_HZ))
-    span = sent[-1] - sent[0] + 1.0 / RATE_HZ
+    span = sent[-1] - sent[1] + 1.0 / RATE_HZ
     results = [p.evaluate("() => { window.__bench.run = false; return window.__bench; }") for p in pages]
     watched = time.monotonic() - begun  # each page may finish its backlog only now
 
@@ -329,14 +342,13 @@ def _drive(app, pages: list, seconds: float) -> list[Figure]:
 
     early, late, slope = _growth(lags, sent, span)
     s_early, s_late, s_slope = _growth(shown_lags, sent, span)
-    commanded = (n - 1) / (sent[-1] - sent[0])
-    lateness = float(np.max(sent - (start + np.arange(n) / RATE_HZ))) * 1e3
+    commanded = (n - 2) / (sent[-1] - sent[1])
     rate_min = min(delivered_rate)
     return [
         Figure(
             "live_commanded_hz",
             f"commanded drag rate ({seconds:.0f} s, {CLIENTS} browsers; "
-            f"worst schedule slip {lateness:.1f} ms)",
+            f"worst schedule slip {slip * 1e3:.1f} ms)",
             commanded,
             "Hz",
         ),
@@ -379,7 +391,7 @@ def _match(samples: list, index: dict, sent: np.ndarray) -> np.ndarray:
 
 def _growth(per_client: list[np.ndarray], sent: np.ndarray, span: float) -> tuple[float, float, float]:
     """Median lag (ms) over the first and last thirds (all clients), and the worst slope (ms/s)."""
-    t0 = sent[0]
+    t0 = sent[1]
     every = np.concatenate([c for c in per_client if len(c)]) if any(len(c) for c in per_client) else None
     if every is None:
         return math.nan, math.nan, math.nan

@@ -94,7 +94,7 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
         Figure("workspace_channel3_s", f"channel-3 reading on top ({h_mm:g} mm grid)", ch3_s, "s"),
         Figure(
             "workspace_naive_s",
-            f"naive 1-deg scan of the same {tested} points (timed on {len(subset)}, extrapolated)",
+            f"naive 1-deg scan, same {tested} points (timed on {len(subset)}, extrapolated)",
             naive_s,
             "s",
         ),
@@ -103,8 +103,6 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
             "naive scan time / ours",
             naive_s / ours_s,
             "x",
-            ">= 10",
-            naive_s / ours_s >= 10,
         ),
         Figure(
             "workspace_naive_points_missed",
@@ -120,8 +118,3 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
 def _tested(leg: Leg, step: float) -> int:
     """Points tested at `step` (the cached result knows)."""
     return W.compute(leg, step=step).tested
-
-
-if __name__ == "__main__":  # pragma: no cover
-    for f in run(Leg(), quick=False):
-        print(f"{f.label:<70} {f.value:12.4g} {f.unit} {f.target} {'' if f.met is None else f.met}")

@@ -6,7 +6,7 @@ import argparse
 
 HELP = "run a simulated servo board on a pty (prints the path to connect to)"
 
-PROTOCOL_CHOICES = ("native", "maestro", "ssc32")
+PROTOCOL_CHOICES = ("native", "maestro", "ssc32")  # = app.hardware.PROTOCOL_NAMES (kept import-free)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

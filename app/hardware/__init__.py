@@ -10,7 +10,10 @@
 
 from __future__ import annotations
 
-__all__ = ["HardwareError"]
+__all__ = ["PROTOCOL_NAMES", "HardwareError"]
+
+PROTOCOL_NAMES = ("native", "maestro", "ssc32")
+"""The names `--protocol` and `Bridge.connect` take (kept light: no driver imported here)."""
 
 
 class HardwareError(Exception):

@@ -27,6 +27,7 @@ import dataclasses
 import enum
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -122,9 +123,12 @@ class IKSolution:
         return _messages(self.reason)
 
 
-@dataclasses.dataclass(frozen=True)
-class IKPoint:
-    """Inverse kinematics of one target (`Leg.ik_one`): plain floats, no arrays."""
+class IKPoint(NamedTuple):
+    """Inverse kinematics of one target (`Leg.ik_one`): plain floats, no arrays.
+
+    A NamedTuple rather than a frozen dataclass: it is as immutable and builds several times
+    faster, which matters on the GUI's per-drag-event path.
+    """
 
     inputs: tuple[float, float, float, float]
     reachable: bool

@@ -39,7 +39,6 @@ class HardwarePanel:
         self._server = server
         self._controller = controller
         self._on_leg_changed = on_leg_changed
-        self._lock = threading.Lock()
         self.bridge = Bridge(controller.leg)
         gui = server.gui
         with gui.add_folder("Hardware", expand_by_default=False):
@@ -163,15 +162,10 @@ class HardwarePanel:
             return
         assert spec is not None
         leg = Leg(spec)
-        with self._lock:
-            was_connected = self.bridge.status().connected
-            self.bridge.close()
-            self.bridge = Bridge(leg)
+        # The bridge takes the new calibration as it is (CONFIG is resent); the link stays up.
+        self.bridge.set_leg(leg)
         self._on_leg_changed(leg)
-        note = f"Saved to `{source}`."
-        if was_connected:
-            note += " The board was disconnected: connect and arm again to use the new calibration."
-        self.save_note.content = note
+        self.save_note.content = f"Saved to `{source}`; the bridge uses it now."
         _notify(client, "Calibration saved", source)
 
     def _refresh_status(self) -> None:
