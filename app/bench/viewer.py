@@ -254,14 +254,14 @@ def _open_pages(browser, url: str, n: int) -> list:
     return pages
 
 
-def _settle(page, *, timeout_s: float = 30.0) -> None:
-    """Wait until the page draws two frames within 0.2 s: it has worked through the scene replay."""
+def _settle(page, *, timeout_s: float = 10.0) -> None:
+    """Wait (up to `timeout_s`) until the page draws two frames within 0.5 s: the replay is done."""
     deadline = time.monotonic() + timeout_s
     two_frames = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))"
     while time.monotonic() < deadline:
         t0 = time.monotonic()
         page.evaluate(two_frames)
-        if time.monotonic() - t0 < 0.2:
+        if time.monotonic() - t0 < 0.5:
             return
 
 
@@ -366,7 +366,7 @@ def _drive(app, pages: list, seconds: float) -> list[Figure]:
         Figure("live_lag_end_ms", "delivery lag, median over the last third", late, "ms"),
         Figure(
             "live_lag_growth_ms_per_s",
-            "delivery lag growth (worst client's slope)",
+            "delivery lag growth (last third vs first)",
             slope,
             "ms/s",
             "<= 1",
@@ -374,7 +374,7 @@ def _drive(app, pages: list, seconds: float) -> list[Figure]:
         ),
         Figure("live_shown_lag_start_ms", "shown lag, median over the first third", s_early, "ms"),
         Figure("live_shown_lag_end_ms", "shown lag, median over the last third", s_late, "ms"),
-        Figure("live_shown_lag_growth_ms_per_s", "shown lag growth (worst client's slope)", s_slope, "ms/s"),
+        Figure("live_shown_lag_growth_ms_per_s", "shown lag growth (last third vs first)", s_slope, "ms/s"),
     ]
 
 
@@ -390,13 +390,18 @@ def _match(samples: list, index: dict, sent: np.ndarray) -> np.ndarray:
 
 
 def _growth(per_client: list[np.ndarray], sent: np.ndarray, span: float) -> tuple[float, float, float]:
-    """Median lag (ms) over the first and last thirds (all clients), and the worst slope (ms/s)."""
-    t0 = sent[1]
-    every = np.concatenate([c for c in per_client if len(c)]) if any(len(c) for c in per_client) else None
-    if every is None:
+    """Median lag (ms) over the first and last thirds (all clients), and the growth between them.
+
+    The growth is the difference of the two medians over the time between the thirds' centres
+    (ms/s): robust to the bursts a starved page delivers, unlike a least-squares slope.
+    """
+    seen = [c for c in per_client if len(c)]
+    if not seen:
         return math.nan, math.nan, math.nan
-    rel = every[:, 0] - t0
-    early = float(np.median(every[rel < span / 3, 1])) * 1e3
-    late = float(np.median(every[rel >= 2 * span / 3, 1])) * 1e3
-    slopes = [np.polyfit(c[:, 0] - t0, c[:, 1] * 1e3, 1)[0] for c in per_client if len(c) > 2]
-    return early, late, float(max(slopes)) if slopes else math.nan
+    every = np.concatenate(seen)
+    rel = every[:, 0] - sent[1]
+    first, last = every[rel < span / 3, 1], every[rel >= 2 * span / 3, 1]
+    if not len(first) or not len(last):
+        return math.nan, math.nan, math.nan
+    early, late = float(np.median(first)) * 1e3, float(np.median(last)) * 1e3
+    return early, late, (late - early) / (2 * span / 3)

@@ -33,6 +33,7 @@ class WorkspacePanel:
         self._job: workspace.Job | None = None
         self._slice_theta3: float | None = None
         self._clouds: dict[str, viser.PointCloudHandle] = {}
+        self._surface: viser.MeshHandle | None = None
         gui = server.gui
         with gui.add_folder("Workspace", expand_by_default=False):
             self.reading = gui.add_dropdown(
@@ -47,6 +48,7 @@ class WorkspacePanel:
             self.show_free = gui.add_checkbox("θ3 free, coloured by θ3", True)
             self.show_fixed = gui.add_checkbox("θ3 fixed", False)
             self.show_slice = gui.add_checkbox("reachable at current θ3", False)
+            self.show_surface = gui.add_checkbox("boundary surface (θ3 free)", False)
             self.point_size = gui.add_slider(
                 "point size (mm)", min=0.1, max=2.0, step=0.05, initial_value=0.45
             )
@@ -56,7 +58,7 @@ class WorkspacePanel:
         def _(_: viser.GuiEvent) -> None:
             self.start()
 
-        for box in (self.show_free, self.show_fixed, self.show_slice):
+        for box in (self.show_free, self.show_fixed, self.show_slice, self.show_surface):
             box.on_update(lambda _: self._draw())
 
         @self.point_size.on_update
@@ -156,6 +158,19 @@ class WorkspacePanel:
                     precision="float32",
                 )
             self.legend.content = _legend_html(workspace.legend(lim)) if self.show_free.value else ""
+            self._draw_surface(ws)
+
+    def _draw_surface(self, ws: workspace.Workspace) -> None:
+        if not self.show_surface.value:
+            if self._surface is not None:
+                self._surface.visible = False
+            return
+        mesh = workspace.boundary_mesh(ws, which="free")
+        mesh.apply_scale(MM)
+        self._surface = self._server.scene.add_mesh_simple(
+            "/workspace/surface", vertices=mesh.vertices, faces=mesh.faces, color=(120, 150, 200),
+            opacity=0.35, flat_shading=False,
+        )
 
     def _slice(self, ws: workspace.Workspace) -> np.ndarray:
         theta3 = self._controller.pose.theta3

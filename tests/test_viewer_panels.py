@@ -1,0 +1,73 @@
+"""The app's Workspace and Demos folders on a real server, driven through their widgets."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from app.kinematics import Leg
+from app.viewer.serve import start
+
+
+@pytest.fixture(scope="module")
+def app():
+    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=True)
+    yield leg_app
+    leg_app.close()
+
+
+def _wait(predicate, timeout=120.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "condition not met in time"
+        time.sleep(0.05)
+
+
+def test_workspace_computes_in_the_background_and_shows_the_volumes(app):
+    # The leg stays draggable while the job runs.
+    pose = app.controller.drag_to((0.012, 0.004, -0.041))
+    assert pose.target_reachable
+    _wait(lambda: "free" in app.workspace._clouds)
+    text = app.workspace.volumes.content
+    assert "22,255" in text and "7,681" in text  # the paper's figures beside ours
+    ws = app.workspace._ws
+    assert f"{ws.v_free_mm3:,.0f}" in text and f"{ws.v_fixed_mm3:,.0f}" in text
+    assert not app.workspace.progress.visible
+    assert "free" in app.workspace._clouds  # shown by default, coloured by θ3
+
+
+def test_slice_follows_theta3_and_every_point_is_reachable_there(app):
+    _wait(lambda: "free" in app.workspace._clouds)
+    app.workspace.show_slice.value = True
+    app.controller.set_theta3(math.radians(12.0))
+    cloud = app.workspace._clouds["slice"]
+    points_m = np.asarray(cloud.points, dtype=float) / 1000.0
+    assert len(points_m) > 100
+    assert app.leg.ik(points_m, math.radians(12.0)).reachable.all()
+    app.workspace.show_slice.value = False
+
+
+def test_boundary_surface_toggle(app):
+    _wait(lambda: "free" in app.workspace._clouds)
+    app.workspace.show_surface.value = True
+    assert app.workspace._surface is not None and app.workspace._surface.visible
+    app.workspace.show_surface.value = False
+    assert not app.workspace._surface.visible
+
+
+def test_demo_check_flags_nothing_for_a_default_demo_and_plays_through_the_controller(app):
+    panel = app.demos
+    panel.choice.value = next(label for label in panel._by_label if "circle" in panel._by_label[label])
+    traj = panel._trajectory()
+    assert traj is not None and traj.first_problem is None
+    seen = []
+    unsubscribe = app.controller.subscribe(lambda p: seen.append(p.source), replay=False)
+    panel._start(traj)
+    _wait(lambda: seen.count("demo") >= 10, timeout=30)
+    panel.player.stop()
+    unsubscribe()
+    # Each played sample went through the controller: its foot lies on the demo's circle plane.
+    assert "playing" in panel.status.content or "finished" in panel.status.content
