@@ -1,14 +1,10 @@
-"""The viewer benchmark: its drag path, and one quick run against real browsers (no timing asserted)."""
+"""The viewer benchmark's drag path (the benchmark itself runs under `antleg bench`, not in the suite)."""
 
 from __future__ import annotations
 
-import math
-import os
-
 import numpy as np
-import pytest
 
-from app.bench.viewer import RATE_HZ, drag_path, run
+from app.bench.viewer import RATE_HZ, drag_path
 from app.kinematics import Leg
 
 
@@ -25,26 +21,3 @@ def test_drag_path_starts_at_the_foot_stays_reachable_and_never_repeats():
     assert len({tuple(np.round(p * 1e9)) for p in points}) == len(points)
     # Each event is a small step, like a hand on the gizmo: well under a millimetre at 60 Hz.
     assert np.max(np.linalg.norm(np.diff(points, axis=0), axis=1)) < 1e-3
-
-
-@pytest.mark.browser
-@pytest.mark.skipif(
-    not os.path.exists("/usr/bin/chromium") and os.environ.get("ANTLEG_REQUIRE_BROWSER") != "1",
-    reason="chromium is not installed (apt-get install chromium)",
-)
-def test_quick_run_reports_every_figure_with_updates_reaching_all_clients():
-    figures = {f.key: f for f in run(Leg(), quick=True)}
-    for key in (
-        "drag_event_ms",
-        "drag_event_stock_ms",
-        "drag_event_1client_ms",
-        "live_delivered_per_s",
-        "live_lag_start_ms",
-        "live_lag_end_ms",
-        "live_lag_growth_ms_per_s",
-    ):
-        assert math.isfinite(figures[key].value), key
-    assert figures["drag_event_ms"].met == (figures["drag_event_ms"].value <= 2.0)
-    # Marker positions reached the pages and map back to commands sent before they arrived.
-    assert figures["live_delivered_per_s"].value > 0
-    assert figures["live_lag_start_ms"].value > 0

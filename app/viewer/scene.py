@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
 import viser
 import viser.transforms as tf
+from viser import _messages
 from viser.extras import ViserUrdf
 
 from app.kinematics import Leg
@@ -44,6 +46,7 @@ class LegScene:
         self._leg = leg
         self._lock = threading.Lock()
         self._dragging = False
+        self._trail_sent = 0.0
         scene = server.scene
         scene.set_up_direction("+z")
         reach_mm = (leg.femur + leg.tibia) * MM
@@ -107,7 +110,7 @@ class LegScene:
         values = self._leg.joint_positions(np.asarray(inputs))
         for (_, frame, q0, axis), ours in zip(self._movers, self._mover_names, strict=True):
             half = 0.5 * values.get(ours, 0.0)
-            frame.wxyz = _qmul(q0, (math.cos(half), *(math.sin(half) * axis)))
+            _set_wxyz(frame, _qmul(q0, (math.cos(half), *(math.sin(half) * axis))))
 
     def show(self, pose: Pose) -> None:
         """Draw `pose` (called by the controller under its lock)."""
@@ -120,11 +123,13 @@ class LegScene:
             # While the user holds the gizmo it is theirs; otherwise it sits on the foot.
             if not dragging:
                 self._gizmo.position = tuple(c * MM for c in pose.foot)
-            if len(pose.trail) >= 2:
-                self._trail.points = np.asarray(pose.trail) * MM
-                self._trail.visible = True
-            else:
-                self._trail.visible = False
+            # The trail is context, not feedback: ten updates a second are plenty.
+            now = time.monotonic()
+            if now - self._trail_sent >= 0.1 or len(pose.trail) < 2:
+                self._trail_sent = now
+                if len(pose.trail) >= 2:
+                    self._trail.points = np.asarray(pose.trail) * MM
+                self._trail.visible = len(pose.trail) >= 2
 
     def drag_ended(self, pose: Pose) -> None:
         """Put the gizmo back on the foot (the red marker keeps showing the refused target)."""
@@ -156,6 +161,21 @@ def _revolute_frames(urdf: ViserUrdf) -> list[Mover] | None:
         axis = np.asarray(joint.axis, dtype=float)
         movers.append((joint.name, frame, q0, axis / np.linalg.norm(axis)))  # type: ignore[arg-type]
     return movers
+
+
+def _set_wxyz(frame: viser.SceneNodeHandle, wxyz: tuple[float, float, float, float]) -> None:
+    """`frame.wxyz = wxyz` without the setter's `np.allclose` no-change test.
+
+    On a drag every joint turns, so that test only costs time (it was a third of a drag event).
+    This is the setter's own write path in viser 1.1 (pinned in pyproject.toml); should the
+    internals differ, the public setter is used.
+    """
+    impl = getattr(frame, "_impl", None)
+    try:
+        impl.wxyz[:] = wxyz  # type: ignore[union-attr]
+        impl.api._queue_scene_message(_messages.SetOrientationMessage(impl.name, wxyz))  # type: ignore[union-attr]
+    except AttributeError:
+        frame.wxyz = wxyz
 
 
 def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:

@@ -51,7 +51,9 @@ class FootPanel:
         """Push a pose to the widgets."""
         for box, v in zip(self.xyz, pose.target, strict=True):
             box.value = round(v * 1e3, 3)
-        self.status.content = status_html(pose)
+        status = status_html(pose)
+        if status != self.status.content:  # cheaper than a round trip through viser's setter
+            self.status.content = status
 
 
 def status_html(pose: Pose) -> str:
@@ -96,7 +98,9 @@ class ServoPanel:
             value = round(math.degrees(pose.inputs[i]), 2)
             if abs(slider.value - value) > 1e-6:
                 slider.value = value
-            slider.label = self._label(i, pose.pulses_us[i])
+            label = self._label(i, pose.pulses_us[i])
+            if label != slider.label:
+                slider.label = label
 
 
 class Theta3Panel:

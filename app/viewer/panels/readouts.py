@@ -47,4 +47,6 @@ class ReadoutPanel:
 
     def show(self, pose: Pose) -> None:
         """Push a pose to the widgets."""
-        self.table.content = readout_markdown(pose)
+        text = readout_markdown(pose)
+        if text != self.table.content:
+            self.table.content = text

@@ -168,8 +168,12 @@ class WorkspacePanel:
         mesh = workspace.boundary_mesh(ws, which="free")
         mesh.apply_scale(MM)
         self._surface = self._server.scene.add_mesh_simple(
-            "/workspace/surface", vertices=mesh.vertices, faces=mesh.faces, color=(120, 150, 200),
-            opacity=0.35, flat_shading=False,
+            "/workspace/surface",
+            vertices=mesh.vertices,
+            faces=mesh.faces,
+            color=(120, 150, 200),
+            opacity=0.35,
+            flat_shading=False,
         )
 
     def _slice(self, ws: workspace.Workspace) -> np.ndarray:
