@@ -7,23 +7,14 @@ which turns a missing browser into a failure.
 from __future__ import annotations
 
 import os
-import shutil
 import tempfile
 from collections.abc import Iterator
 
 import pytest
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+from app.browser import CHROMIUM_ARGS, chromium_path
+
+CHROMIUM = chromium_path()
 
 
 def _require_browser() -> bool:
@@ -43,7 +34,7 @@ def browser() -> Iterator[object]:
         context = pw.chromium.launch_persistent_context(
             profile,
             executable_path=CHROMIUM,
-            args=CHROMIUM_ARGS,
+            args=list(CHROMIUM_ARGS),
             headless=True,
             viewport={"width": 1280, "height": 800},
         )

@@ -19,13 +19,13 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import shutil
 import time
 from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
 from app.bench import Figure
+from app.browser import CHROMIUM_ARGS, chromium_path
 from app.kinematics import Leg
 
 __all__ = ["drag_path", "run"]
@@ -33,16 +33,6 @@ __all__ = ["drag_path", "run"]
 RATE_HZ = 60.0
 """The drag's event rate: a browser sends gizmo updates at most once per frame."""
 CLIENTS = 3
-CHROMIUM_ARGS = (
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-)
 VIEWPORT = {"width": 320, "height": 200}
 """Small pages: the clients render in software, and the figures are about delivery, not pixels."""
 MM = 1000.0  # the scene's units per metre (app.viewer.scene.MM), kept here to import viser lazily
@@ -187,7 +177,7 @@ def _stock_urdf_path(app) -> Iterator[None]:
 
 # ---------------------------------------------------------------------------------- live drag
 def _live(app, *, seconds: float, quick: bool) -> list[Figure]:
-    chromium = shutil.which("chromium") or "/usr/bin/chromium"
+    chromium = chromium_path()
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
