@@ -106,12 +106,13 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     """Drag-event cost against the stock URDF path, then a live 60 Hz drag with three browsers."""
     from app.viewer.serve import start
 
-    app = start(leg, host="127.0.0.1", port=0)
+    # No workspace job in the background: it would compete with the events being timed.
+    app = start(leg, host="127.0.0.1", port=0, compute_workspace=False)
     try:
         figures = _event_cost(app, events=300 if quick else 2000)
         figures += _live(app, seconds=5.0 if quick else 30.0, quick=quick)
     finally:
-        app.server.stop()
+        app.close()
     return figures
 
 

@@ -141,3 +141,21 @@ def test_unreachable_target_shows_red_and_its_reason(page, app):
     pose = app.controller.pose
     assert not pose.target_reachable and bool(app.leg.ik(np.array(pose.foot), pose.theta3).reachable)
     app.controller.home()
+
+
+def test_a_tab_joining_mid_session_sees_the_current_pose_and_leaves_nothing(browser, page, app):
+    pose = app.controller.drag_to((0.013, -0.004, -0.041))
+    assert pose.target_reachable
+    clients_before = len(app.server.get_clients())
+    second = browser.new_page()
+    second.goto(f"http://127.0.0.1:{app.server.get_port()}")
+    second.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
+    second.get_by_text("Readouts").wait_for(timeout=60_000)
+    expected = tuple(round(c * 1e3, 2) for c in pose.foot)
+    _wait_until(lambda: _readout_foot(second)[:3] == expected)
+    _wait_until(lambda: len(app.server.get_clients()) == clients_before + 1)
+    second.close()
+    _wait_until(lambda: len(app.server.get_clients()) == clients_before)
+    # The first tab is still live and in step.
+    assert _readout_foot(page)[:3] == expected
+    app.controller.home()
