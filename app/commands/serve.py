@@ -9,12 +9,15 @@ HELP = "start the browser app (the default command)"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Host, port, θ3 policy and an optional serial connection at start."""
+    from app.hardware import PROTOCOL_NAMES
+    from app.viewer.controller import POLICIES
+
     parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default: loopback only)")
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
     parser.add_argument(
         "--policy",
         default="manual",
-        choices=("manual", "hold", "force", "margin"),
+        choices=tuple(POLICIES),
         help="initial theta3 policy",
     )
     parser.add_argument(
@@ -26,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--protocol",
         default="native",
-        choices=("native", "maestro", "ssc32"),
+        choices=PROTOCOL_NAMES,
         help="board protocol for --serial",
     )
 

@@ -15,6 +15,7 @@ import threading
 import numpy as np
 import viser
 
+from app.hardware.bridge import Bridge
 from app.kinematics import Leg
 from app.model import ModelFiles
 from app.viewer.controller import LegController, Policy, Pose
@@ -39,6 +40,7 @@ class LegApp:
         *,
         policy: Policy = "manual",
         compute_workspace: bool = True,
+        bridge: Bridge | None = None,
     ) -> None:
         self.server = server
         self.leg = leg
@@ -60,7 +62,9 @@ class LegApp:
         self.readouts = ReadoutPanel(server)
         self.workspace = WorkspacePanel(server, self.controller, compute_now=compute_workspace)
         self.demos = DemoPanel(server, self.controller)
-        self.hardware = HardwarePanel(server, self.controller, on_leg_changed=self._leg_changed)
+        self.hardware = HardwarePanel(
+            server, self.controller, on_leg_changed=self._leg_changed, bridge=bridge
+        )
         self._stop = threading.Event()
         self.controller.subscribe(self._show)
 
@@ -90,10 +94,6 @@ class LegApp:
             self.leg = leg
             self.controller.leg = leg
             self.controller.set_inputs(self.controller.pose.inputs, source="calibration")
-
-    def connect_hardware(self, port: str, *, protocol: str) -> None:
-        """Connect the bridge (`antleg serve --serial`); raises HardwareError."""
-        self.hardware.connect(port, protocol=protocol)
 
     def wait(self) -> None:
         """Serve until interrupted (Ctrl-C) or `stop()`."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import viser
 
+from app.hardware.bridge import Bridge
 from app.kinematics import Leg
 from app.model import resolve_urdf
 from app.viewer.app import LegApp
@@ -26,14 +27,16 @@ def start(
 
     Raises:
         LegFileError: the leg file's model cannot be used (one line).
+        HardwareError: `serial` cannot be opened (one line).
     """
     model = resolve_urdf(leg.spec)
-    server = viser.ViserServer(host=host, port=port, verbose=False)
-    app = LegApp(server, leg, model, policy=policy, compute_workspace=compute_workspace)
+    bridge = Bridge(leg)
     if serial is not None:
+        # Before the server exists: a wrong port is one line, not a half-started app.
         try:
-            app.connect_hardware(serial, protocol=protocol)
+            bridge.connect(serial, protocol=protocol)
         except Exception:
-            app.close()
+            bridge.close()
             raise
-    return app
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    return LegApp(server, leg, model, policy=policy, compute_workspace=compute_workspace, bridge=bridge)

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import viser
 
-from app.hardware import HardwareError
+from app.hardware import PROTOCOL_NAMES, HardwareError
 from app.hardware.bridge import Bridge, BridgeStatus
 from app.hardware.ports import list_ports
 from app.kinematics import Leg
@@ -22,7 +22,7 @@ from app.viewer.controller import LegController, Pose
 __all__ = ["HardwarePanel"]
 
 _TYPED = "(typed path or URL below)"
-PROTOCOLS = ("native", "maestro", "ssc32")
+PROTOCOLS = PROTOCOL_NAMES
 
 
 class HardwarePanel:
@@ -34,20 +34,24 @@ class HardwarePanel:
         controller: LegController,
         *,
         on_leg_changed: Callable[[Leg], None],
+        bridge: Bridge | None = None,
         status_hz: float = 5.0,
     ) -> None:
         self._server = server
         self._controller = controller
         self._on_leg_changed = on_leg_changed
-        self.bridge = Bridge(controller.leg)
+        self.bridge = Bridge(controller.leg) if bridge is None else bridge
         gui = server.gui
         with gui.add_folder("Hardware", expand_by_default=False):
             self.estop = gui.add_button("E-STOP", color="red", hint="all outputs off until armed again")
             self.status = gui.add_html(_status_html(self.bridge.status()))
             self.port = gui.add_dropdown("port", self._port_options(), initial_value=_TYPED)
             self.refresh = gui.add_button("Refresh ports", hint="serial ports (ptys are never listed)")
-            self.path = gui.add_text("path / URL", "", hint="e.g. /dev/ttyUSB0, /dev/pts/5, loop://")
-            self.protocol = gui.add_dropdown("protocol", PROTOCOLS, initial_value="native")
+            status = self.bridge.status()
+            self.path = gui.add_text(
+                "path / URL", status.port or "", hint="e.g. /dev/ttyUSB0, /dev/pts/5, loop://"
+            )
+            self.protocol = gui.add_dropdown("protocol", PROTOCOLS, initial_value=status.protocol or "native")
             buttons = gui.add_button_group("link", ("Connect", "Disconnect"))
             self.arm = gui.add_button("Arm", color="green", hint="start driving the servos")
             self.mirror = gui.add_checkbox("mirror to board", True, hint="send every pose to the board")
@@ -106,13 +110,6 @@ class HardwarePanel:
             target=self._status_loop, args=(1.0 / status_hz,), daemon=True, name="antleg-hw-status"
         )
         self._thread.start()
-
-    def connect(self, port: str, *, protocol: str) -> None:
-        """Connect at start (`antleg serve --serial`); raises HardwareError."""
-        self.path.value = port
-        self.protocol.value = protocol
-        self.bridge.connect(port, protocol=protocol)
-        self._refresh_status()
 
     def show(self, pose: Pose) -> None:
         """Mirror the pose to the board (the bridge never blocks: latest wins)."""
