@@ -15,6 +15,7 @@ from app import workspace as W
 from app.cli import main
 from app.kinematics import Leg
 from app.legfile import default_leg_path, parse_leg
+from app.workspace.grid import _CUBE27
 
 DEFAULT_TEXT = default_leg_path().read_text(encoding="utf-8")
 STEP = 2e-3  # coarse grid for the default leg: quick, and within 0.5 % of the converged figures
@@ -116,7 +117,7 @@ def test_theta3_zero_set_is_exactly_the_brute_force_set(leg, ws):
 
 def test_cloud_holds_every_point_a_fine_theta3_scan_reaches(leg, ws):
     """Near the boundary (grid points next to the cloud), a 0.5° scan reaches nothing we miss."""
-    shell = np.unique((ws.index_free[:, None, :] + W._CUBE27[None]).reshape(-1, 3), axis=0)
+    shell = np.unique((ws.index_free[:, None, :] + _CUBE27[None]).reshape(-1, 3), axis=0)
     rng = np.random.default_rng(7)
     sample = shell[rng.choice(len(shell), 1500, replace=False)]
     theta3 = np.radians(np.arange(-180.0, 180.0, 0.5))

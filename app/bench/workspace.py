@@ -15,6 +15,7 @@ import numpy as np
 from app import workspace as W
 from app.bench import Figure
 from app.kinematics import Leg
+from app.workspace.grid import _refined_candidates
 
 __all__ = ["run"]
 
@@ -35,7 +36,7 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
 
     # The naive scan over a subset of the points our finer level tested.
     fine = conv.fine
-    candidates = W._refined_candidates(conv.coarse.index_free.astype(np.int64)) * fine.step
+    candidates = _refined_candidates(conv.coarse.index_free.astype(np.int64)) * fine.step
     rng = np.random.default_rng(0)
     subset = candidates[
         rng.choice(len(candidates), min(len(candidates), 300 if quick else 2000), replace=False)
