@@ -15,6 +15,11 @@ from app.cli import main
 ANTLEG = str(Path(sys.executable).parent / "antleg")  # the console script next to this Python
 
 
+def _record(out: str) -> dict:
+    # The one JSON line; a server stopped by an earlier test may still print its farewell here.
+    return json.loads(next(line for line in out.splitlines() if line.startswith("{")))
+
+
 def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
     code = main(list(argv))
     out, err = capsys.readouterr()
@@ -24,7 +29,7 @@ def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
 def test_ik_json_reproduces_the_reference(capsys):
     code, out, err = run_cli(capsys, "ik", "10", "5", "-40", "--json")
     assert code == 0 and err == ""
-    record = json.loads(out)
+    record = _record(out)
     assert set(record) == {
         "foot_mm",
         "theta3_deg",
@@ -42,7 +47,7 @@ def test_ik_json_reproduces_the_reference(capsys):
 def test_ik_with_theta3_and_negative_numbers(capsys):
     code, out, _ = run_cli(capsys, "ik", "10", "5", "-40", "--theta3", "15", "--json")
     assert code == 0
-    np.testing.assert_allclose(json.loads(out)["inputs_deg"], [-2.7814, -0.8961, 27.5473, 11.9723], atol=6e-5)
+    np.testing.assert_allclose(_record(out)["inputs_deg"], [-2.7814, -0.8961, 27.5473, 11.9723], atol=6e-5)
 
 
 def test_fk_human_readable(capsys):
@@ -54,7 +59,7 @@ def test_fk_human_readable(capsys):
 def test_fk_json_pulses_follow_the_calibration(capsys):
     code, out, _ = run_cli(capsys, "fk", "0", "10", "-10", "0", "--json")
     assert code == 0
-    np.testing.assert_allclose(json.loads(out)["pulses_us"], [1500.0, 1611.11, 1388.89, 1500.0], atol=0.01)
+    np.testing.assert_allclose(_record(out)["pulses_us"], [1500.0, 1611.11, 1388.89, 1500.0], atol=0.01)
 
 
 @pytest.mark.parametrize(
@@ -88,7 +93,7 @@ def test_broken_leg_file_is_one_line(tmp_path, capsys):
 
 def test_unreachable_json_still_prints_the_record(capsys):
     code, out, err = run_cli(capsys, "ik", "100", "0", "0", "--json")
-    assert code == 2 and json.loads(out)["reachable"] is False and "out of reach" in err
+    assert code == 2 and _record(out)["reachable"] is False and "out of reach" in err
 
 
 def test_the_installed_console_script_runs():
