@@ -67,6 +67,8 @@ class Limits(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=Tr
 
     stroke_deg: float | list[float] = 34.0
     torque_nm: float | list[float] | None = None
+    slew_us_per_s: float = 4000.0
+    """Largest pulse change per second the hardware bridge sends on any channel (0: unlimited)."""
 
     def __post_init__(self) -> None:
         for key in ("stroke_deg", "torque_nm"):
@@ -78,6 +80,8 @@ class Limits(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=Tr
                 raise ValueError(f"`{key}` must be one number or four, got {len(values)}")
             for v in values:
                 _positive(v, key)
+        if not self.slew_us_per_s >= 0.0:
+            raise ValueError(f"`slew_us_per_s` must be >= 0, got {self.slew_us_per_s}")
         for v in self.strokes_deg():
             if v >= 180.0:
                 raise ValueError(f"`stroke_deg` must be < 180, got {v}")

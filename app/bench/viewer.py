@@ -166,14 +166,11 @@ def _event_cost(app, *, events: int) -> list[Figure]:
 
 @contextlib.contextmanager
 def _stock_urdf_path(app) -> Iterator[None]:
-    # The scene falls back to ViserUrdf.update_cfg when it holds no closed-form joint frames.
-    scene = app.scene
-    movers = scene._movers
-    scene._movers = None
+    app.scene.stock_posing = True
     try:
         yield
     finally:
-        scene._movers = movers
+        app.scene.stock_posing = False
 
 
 # ---------------------------------------------------------------------------------- live drag

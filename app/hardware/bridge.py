@@ -43,14 +43,12 @@ from app.hardware.native import BoardState, Failsafe, Telemetry, seq_after
 from app.hardware.ports import open_port
 from app.kinematics import Leg
 
-__all__ = ["DEFAULT_SLEW_US_PER_S", "MAX_RATE_HZ", "Bridge", "BridgeStatus"]
+__all__ = ["MAX_RATE_HZ", "Bridge", "BridgeStatus"]
 
 MAX_RATE_HZ = 200.0
 """Faster than this gains nothing: the servos' PWM frame is 20 ms."""
 MIN_RATE_HZ = 5.0
 """Slower than this and the native board's 250 ms watchdog would trip between frames."""
-DEFAULT_SLEW_US_PER_S = 4000.0
-"""Largest pulse change per second (about 360°/s for a standard servo)."""
 NO_REPLY_WARN_S = 1.0
 _RTT_SAMPLES = 16
 _PENDING_TOKENS = 256
@@ -156,7 +154,8 @@ class Bridge:
     Args:
         leg: the leg whose calibration maps input angles to pulses and bounds them.
         rate_hz: frames per second, 5..200.
-        slew_us_per_s: largest pulse change per second on any channel (0 = unlimited).
+        slew_us_per_s: largest pulse change per second on any channel (0 = unlimited);
+            None takes the leg file's `[limits] slew_us_per_s`.
         hold_ms, relax_ms, failsafe: the native board's watchdog (sent in CONFIG).
         reconnect_s: pause between attempts to reopen a lost port.
     """
@@ -166,7 +165,7 @@ class Bridge:
         leg: Leg,
         *,
         rate_hz: float = 50.0,
-        slew_us_per_s: float = DEFAULT_SLEW_US_PER_S,
+        slew_us_per_s: float | None = None,
         hold_ms: int = 250,
         relax_ms: int = 2000,
         failsafe: Failsafe = Failsafe.OFF,
@@ -174,6 +173,8 @@ class Bridge:
     ) -> None:
         if not MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ:
             raise ValueError(f"rate_hz must be in [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}], got {rate_hz}")
+        if slew_us_per_s is None:
+            slew_us_per_s = leg.spec.limits.slew_us_per_s
         if not slew_us_per_s >= 0:
             raise ValueError(f"slew_us_per_s must be >= 0, got {slew_us_per_s}")
         self._rate_hz = float(rate_hz)

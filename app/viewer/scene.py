@@ -46,6 +46,8 @@ class LegScene:
         self._leg = leg
         self._lock = threading.Lock()
         self._dragging = False
+        self.stock_posing = False
+        """Pose joints through `ViserUrdf.update_cfg` instead (the baseline of `antleg bench`)."""
         self._trail_sent = 0.0
         scene = server.scene
         scene.set_up_direction("+z")
@@ -102,7 +104,7 @@ class LegScene:
         return np.array([values.get(name, 0.0) for name in self._our_names])
 
     def _pose_joints(self, inputs: tuple[float, float, float, float]) -> None:
-        if self._movers is None:
+        if self._movers is None or self.stock_posing:
             self._urdf.update_cfg(self.joint_vector(inputs))
             return
         # A revolute joint only turns its frame about a fixed axis: one quaternion product
