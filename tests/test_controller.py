@@ -104,13 +104,11 @@ def test_hold_policy_keeps_theta3_through_a_drag(controller):
         assert pose.theta3 == pytest.approx(math.radians(10.0), abs=1e-9)
 
 
-def test_listeners_see_every_pose_and_cannot_feed_back(controller):
+def test_listeners_see_every_pose_in_order(controller):
     seen = []
 
     def listener(pose):
         seen.append(pose.seq)
-        # A widget echoing its value back (what viser does with client=None) is never a command:
-        # the controller offers no path from a listener into the solvers but the public calls.
 
     unsubscribe = controller.subscribe(listener)
     controller.jog(1, 0.1)

@@ -231,11 +231,9 @@ def test_ik_toward_stops_at_the_boundary():
     assert 0.0 < fraction < 1.0 and point.reachable
     stop = start + fraction * (target - start)
     np.testing.assert_allclose(LEG.fk(np.array(point.inputs)).foot, stop, atol=1e-9)
-    # Just beyond the stop nothing is reachable without a jump.
-    beyond = LEG.ik_one(start + min(1.0, fraction + 1e-6) * (target - start), 0.0, near=point.inputs)
-    assert (
-        not beyond.reachable or max(abs(a - b) for a, b in zip(beyond.inputs, point.inputs, strict=True)) > 0
-    )
+    # Just beyond the stop the target is out of reach.
+    beyond = LEG.ik_one(start + (fraction + 1e-6) * (target - start), 0.0, near=point.inputs)
+    assert not beyond.reachable
 
 
 @pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((2, 5))])

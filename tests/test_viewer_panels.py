@@ -71,3 +71,17 @@ def test_demo_check_flags_nothing_for_a_default_demo_and_plays_through_the_contr
     unsubscribe()
     # Each played sample went through the controller: its foot lies on the demo's circle plane.
     assert "playing" in panel.status.content or "finished" in panel.status.content
+
+
+def test_widgets_pushed_by_the_app_never_feed_back_into_the_solver(app):
+    """viser fires on_update for values assigned from Python too (client None): no new pose."""
+    published = []
+    unsubscribe = app.controller.subscribe(published.append, replay=False)
+    pose = app.controller.drag_to((0.012, 0.003, -0.041))  # pushes sliders, numbers, θ3 slider
+    assert published == [pose]
+    app.servos.sliders[0].value = 7.0  # as a push would assign it
+    app.foot.xyz[0].value = 3.0
+    app.theta3.theta3.value = 20.0
+    assert published == [pose] and app.controller.pose is pose
+    unsubscribe()
+    app.controller.home()
