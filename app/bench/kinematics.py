@@ -52,16 +52,8 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     near = tuple(map(float, q[0]))
     t_near = _best_of(lambda: [leg.ik_one(f, t, near=near) for f, t in targets], 3) / m
 
-    k = 30 if quick else 150
-    t0 = time.perf_counter()
-    worst = 0.0
-    for i in range(k):
-        sol = baseline_solve(leg, foot[i], float(theta3[i]))
-        worst = max(worst, float(np.linalg.norm(leg.fk(sol).foot - foot[i])))
-    t_base = (time.perf_counter() - t0) / k
-
     per_batch = t_batch / n
-    return [
+    figures = [
         Figure(
             "ik_batch_solves_per_s",
             f"batch IK over {n:,} targets",
@@ -75,6 +67,25 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
             "ik_single_us", "single-target IK (ik_one)", t_single * 1e6, "us", "<= 15", t_single * 1e6 <= 15
         ),
         Figure("ik_single_near_us", "single-target IK tracking a branch (near=)", t_near * 1e6, "us"),
+    ]
+    try:
+        import scipy.optimize  # noqa: F401
+    except ImportError:
+        return [
+            *figures,
+            Figure("baseline_not_run", "scipy baseline not run: pip install 'antleg[bench]'", math.nan, ""),
+        ]
+
+    k = 30 if quick else 150
+    t0 = time.perf_counter()
+    worst = 0.0
+    for i in range(k):
+        sol = baseline_solve(leg, foot[i], float(theta3[i]))
+        worst = max(worst, float(np.linalg.norm(leg.fk(sol).foot - foot[i])))
+    t_base = (time.perf_counter() - t0) / k
+
+    return [
+        *figures,
         Figure(
             "baseline_us",
             f"scipy least_squares on the FK ({k} targets, worst foot error {worst:.1e} m)",
