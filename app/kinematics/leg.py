@@ -111,12 +111,15 @@ class IKSolution:
 
     inputs: Array
     """(…, 4) input-shaft angles, channels 1..4 (rad); NaN where a step is undefined."""
-    reachable: npt.NDArray[np.bool_]
-    """(…,) every step defined, both five-bars regular and every input within its stroke."""
     reason: npt.NDArray[np.uint8]
     """(…,) a `Reason` code per target."""
     virtual: Array
     """(…, 4) θ1..θ4 (rad)."""
+
+    @property
+    def reachable(self) -> npt.NDArray[np.bool_]:
+        """(…,) every step defined, both five-bars regular and every input within its stroke."""
+        return self.reason == Reason.OK
 
     def messages(self) -> str | list:
         """The reason(s) as text: a str for one target, nested lists for a batch."""
@@ -282,7 +285,6 @@ class Leg:
             inputs[lo:hi], virtual[lo:hi], reason[lo:hi] = part.inputs, part.virtual, part.reason
         return IKSolution(
             inputs=inputs.reshape(*shape, 4),
-            reachable=(reason == 0).reshape(shape),
             reason=reason.reshape(shape),
             virtual=virtual.reshape(*shape, 4),
         )
@@ -299,7 +301,6 @@ class Leg:
         pick = lambda x, y, extra=0: np.where(take_b[(...,) + (None,) * extra], y, x)  # noqa: E731
         return IKSolution(
             inputs=pick(a.inputs, b.inputs, 1),
-            reachable=pick(a.reachable, b.reachable),
             reason=pick(a.reason, b.reason).astype(np.uint8),
             virtual=pick(a.virtual, b.virtual, 1),
         )
@@ -368,7 +369,7 @@ class Leg:
         reason = np.zeros(inputs.shape[:-1], dtype=np.uint8)
         for code in range(len(failures), 0, -1):
             reason[np.broadcast_to(failures[code - 1], reason.shape)] = code
-        return IKSolution(inputs=inputs, reachable=reason == 0, reason=reason, virtual=virtual)
+        return IKSolution(inputs=inputs, reason=reason, virtual=virtual)
 
     def ik_one(
         self,
@@ -546,8 +547,10 @@ class Leg:
         with np.errstate(divide="ignore"):
             return np.min(self.torque / np.abs(jt_u), axis=-1)
 
-    def margins(self, inputs: npt.ArrayLike) -> Margins:
+    def margins(self, inputs: npt.ArrayLike, *, state: LegState | None = None) -> Margins:
         """Distances to the stroke limits and the two singularities.
+
+        `state`, the FK of these inputs if the caller has it, saves computing it again.
 
         Example:
             >>> m = Leg().margins(np.zeros(4))
@@ -557,7 +560,7 @@ class Leg:
         q = np.asarray(inputs, dtype=float)
         el_f = sfb.elevation(q[..., 0], q[..., 1])
         el_c = sfb.elevation(q[..., 3], q[..., 2])
-        psi = self.fk(q).virtual[..., 3] + self.psi0
+        psi = (self.fk(q) if state is None else state).virtual[..., 3] + self.psi0
         return Margins(
             stroke=self.stroke - np.abs(q),
             sfb=sfb.SINGULAR_ELEVATION - np.abs(np.stack([el_f, el_c], axis=-1)),

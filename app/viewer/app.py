@@ -43,7 +43,6 @@ class LegApp:
         bridge: Bridge | None = None,
     ) -> None:
         self.server = server
-        self.leg = leg
         self.controller = LegController(leg, policy=policy)
         server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         server.gui.set_panel_label(f"antleg · {leg.spec.name}")
@@ -68,6 +67,11 @@ class LegApp:
         self._stop = threading.Event()
         self.controller.subscribe(self._show)
 
+    @property
+    def leg(self) -> Leg:
+        """The leg as calibrated now (the controller's)."""
+        return self.controller.leg
+
     def _on_drag(self, phase: str, target_m: np.ndarray) -> None:
         if phase == "end":
             pose = self.controller.drag_end()
@@ -91,7 +95,6 @@ class LegApp:
     def _leg_changed(self, leg: Leg) -> None:
         # A new calibration (trim, direction): same geometry, new pulses.
         with self.controller.lock:
-            self.leg = leg
             self.controller.leg = leg
             self.controller.set_inputs(self.controller.pose.inputs, source="calibration")
 

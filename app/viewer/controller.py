@@ -217,7 +217,7 @@ class LegController:
         leg = self.leg
         q = np.array(inputs, dtype=float)
         st = leg.fk(q)
-        m = leg.margins(q)
+        m = leg.margins(q, state=st)
         foot = _vec3(st.foot)
         if not self._trail or self._trail[-1] != foot:
             self._trail.append(foot)

@@ -112,8 +112,12 @@ class HardwarePanel:
         self._thread.start()
 
     def show(self, pose: Pose) -> None:
-        """Mirror the pose to the board (the bridge never blocks: latest wins)."""
-        if self.mirror.value and self.bridge.status().connected:
+        """Mirror the pose to the board (the bridge never blocks: latest wins).
+
+        Unconnected or unarmed, the bridge only keeps the newest target in its mailbox; nothing
+        is sent before ARM, which itself sends the pose of that moment.
+        """
+        if self.mirror.value:
             self.bridge.command(pose.inputs)
 
     def close(self) -> None:
