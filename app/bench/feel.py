@@ -12,8 +12,10 @@ one text. Measured in the page, on its own clock:
 3. **drag**: the gizmo's updates at 60 Hz for a few seconds → how many changes of the femur frame
    the page shows per second.
 
-The page's render loop is the limit here, so the figures are medians over repeated probes,
-and each app runs with nothing else connected.
+The page's render loop is the limit here, so the figures are medians over repeated probes.
+Both pages are open at once and take turns, a round each (an idle viser page draws nothing),
+both at the same fixed pixel ratio: the machine's drift and viser's adaptive resolution then
+treat the two apps alike.
 """
 
 from __future__ import annotations
@@ -80,7 +82,14 @@ _PROBE = """(() => {
     P.label = null; P.scene = null; P.t0 = performance.now();
   };
   document.addEventListener("keydown", () => { if (P.t0 === -1) P.t0 = performance.now(); }, true);
+  // The watcher runs only while its page is measured: a waiting page's own frame loop would
+  // take the core from the page being measured.
+  P.run = on => {
+    if (on && !P.running) { P.running = true; P.lastQ = null; requestAnimationFrame(frame); }
+    if (!on) P.running = false;
+  };
   const frame = () => {
+    if (!P.running) return;
     requestAnimationFrame(frame);
     const now = performance.now();
     const o = node();
@@ -91,7 +100,7 @@ _PROBE = """(() => {
     if (P.label === null && read() !== text) P.label = now - P.t0;
     if (P.scene === null && q !== quat) P.scene = now - P.t0;
   };
-  requestAnimationFrame(frame);
+  P.run(true);
 })();"""
 
 
@@ -152,6 +161,16 @@ class BaselineApp:
         self.server.stop()
 
 
+ROUNDS = 4
+"""The two pages take turns this many times (ABBA…): a machine whose speed drifts during the
+run slows both alike, and the ratio stays a comparison of the apps."""
+
+FIXED_DPR = 1.0
+"""Both pages draw at the window's full resolution. viser lowers a page's pixel ratio by up to
+a quarter after 2.5 s of slow frames and raises it again later, so without this the two pages
+would be compared at whatever resolution their own history had left them."""
+
+
 def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     """Slider and gizmo latency and the shown drag rate, antleg against the stock baseline."""
     probes = 6 if quick else 20
@@ -159,14 +178,20 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
 
     def drive(browser) -> list[Figure]:
         with _antleg(leg) as (url, foot_mm, lens):
-            ours = _measure(browser, url, foot_mm, probes=probes, seconds=seconds, baseline=False)
-        base = BaselineApp(leg, camera=lens)
-        try:
-            url = f"http://127.0.0.1:{base.server.get_port()}"
-            theirs = _measure(browser, url, foot_mm, probes=probes, seconds=seconds, baseline=True)
-        finally:
-            base.close()
-        return _figures(ours, theirs)
+            base = BaselineApp(leg, camera=lens)
+            try:
+                ours = _Page(browser, url, foot_mm, baseline=False)
+                theirs = _Page(browser, f"http://127.0.0.1:{base.server.get_port()}", foot_mm, baseline=True)
+                try:
+                    for k in range(ROUNDS):
+                        for page in (ours, theirs) if k % 2 == 0 else (theirs, ours):
+                            page.run_round(probes=-(-probes // ROUNDS), seconds=seconds / ROUNDS)
+                    return _figures(ours.figures(), theirs.figures())
+                finally:
+                    ours.close()
+                    theirs.close()
+            finally:
+                base.close()
 
     return with_chromium(drive)
 
@@ -182,14 +207,20 @@ def _antleg(leg: Leg) -> Iterator[tuple[str, np.ndarray, Lens]]:
         app.close()
 
 
-def _measure(
-    browser, url: str, foot_mm: np.ndarray, *, probes: int, seconds: float, baseline: bool
-) -> dict[str, float]:
-    context = browser.new_context(viewport=VIEWPORT)
-    context.add_init_script(probe_script())
-    page = context.new_page()
-    try:
-        page.goto(url)
+class _Page:
+    """One app's page, measured a round at a time while the other page waits (an idle viser
+    page draws nothing: it renders on demand)."""
+
+    def __init__(self, browser, url: str, foot_mm: np.ndarray, *, baseline: bool) -> None:
+        self.context = browser.new_context(viewport=VIEWPORT)
+        self.context.add_init_script(probe_script())
+        self.page = page = self.context.new_page()
+        self.foot_mm = foot_mm
+        self.samples: dict[str, list[float]] = {
+            k: [] for k in ("slider_label_ms", "slider_scene_ms", "gizmo_label_ms", "gizmo_scene_ms")
+        }
+        self.moves, self.seconds = 0.0, 0.0
+        page.goto(url + ("&" if "?" in url else "?") + f"fixedDpr={FIXED_DPR}")
         page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=120_000)
         page.wait_for_function(
             "() => window.__viserMutable && Object.keys(window.__viserMutable.nodeRefFromName)"
@@ -197,23 +228,42 @@ def _measure(
             timeout=120_000,
         )
         time.sleep(2.0)
-        figures = {}
         _close_notifications(page)
         # Where each app writes what the input changed: antleg's slider label and x (mm) field;
         # the baseline's two texts.
         if baseline:
-            slider_text, foot_text = ("body", r"ch1 (-?[\d.]+)°"), ("body", r"foot x (-?[\d.]+)")
+            self.slider_text, self.foot_text = ("body", r"ch1 (-?[\d.]+)°"), ("body", r"foot x (-?[\d.]+)")
         else:
             uuid = page.locator("label", has_text="ch1 (°)").first.get_attribute("for")
             field = page.locator("label", has_text="x (mm)").first.get_attribute("for")
-            slider_text, foot_text = (f'label[for="{uuid}"]', ""), (f'[id="{field}"]', "")
-        figures.update(_slider(page, slider_text, probes))
-        figures.update(_gizmo(page, foot_mm, foot_text, probes))
-        figures["drag_shown_per_s"] = _drag(page, foot_mm, seconds)
-        figures["fps"] = _fps(page)
-        return figures
-    finally:
-        context.close()
+            self.slider_text, self.foot_text = (f'label[for="{uuid}"]', ""), (f'[id="{field}"]', "")
+        page.evaluate("() => window.__feel.run(false)")
+
+    def run_round(self, *, probes: int, seconds: float) -> None:
+        """A share of each probe: slider keys, gizmo updates, and a stretch of 60 Hz drag."""
+        self.page.evaluate("() => window.__feel.run(true)")
+        # Keys alternate End / Home across rounds, so every press moves the slider.
+        done = len(self.samples["slider_label_ms"])
+        got = _slider(self.page, self.slider_text, probes, start=done)
+        got |= _gizmo(self.page, self.foot_mm, self.foot_text, probes)
+        for key, value in got.items():
+            self.samples[key] += value
+        self.moves += _drag(self.page, self.foot_mm, seconds) * seconds
+        self.seconds += seconds
+        self.page.evaluate("() => window.__feel.run(false)")
+
+    def figures(self) -> dict[str, float]:
+        """Medians of every probe, the moves shown per second of drag, and the idle frame rate."""
+        out = {
+            k: float(np.nanmedian(v)) if np.isfinite(v).any() else math.nan for k, v in self.samples.items()
+        }
+        out["drag_shown_per_s"] = self.moves / self.seconds if self.seconds else math.nan
+        out["fps"] = _fps(self.page)
+        return out
+
+    def close(self) -> None:
+        """Close the page."""
+        self.context.close()
 
 
 def _wait_probe(page, timeout_s: float = 5.0) -> tuple[float, float]:
@@ -236,12 +286,12 @@ def _close_notifications(page) -> None:
             notes.first.click(timeout=1000)
 
 
-def _slider(page, text: tuple[str, str], probes: int) -> dict[str, float]:
+def _slider(page, text: tuple[str, str], probes: int, *, start: int = 0) -> dict[str, list[float]]:
     uuid = page.locator("label", has_text="ch1 (°)").first.get_attribute("for")
     thumb = page.locator(f'[id="{uuid}"] [role="slider"]')
     thumb.focus()
     labels, scenes = [], []
-    for k in range(probes):
+    for k in range(start, start + probes):
         # t0 = -1: the probe takes its start from the key's own event.
         page.evaluate("([s, p]) => { window.__feel.arm(s, p); window.__feel.t0 = -1; }", list(text))
         thumb.press("End" if k % 2 == 0 else "Home")
@@ -249,7 +299,7 @@ def _slider(page, text: tuple[str, str], probes: int) -> dict[str, float]:
         labels.append(a)
         scenes.append(b)
         time.sleep(0.3)
-    return {"slider_label_ms": float(np.nanmedian(labels)), "slider_scene_ms": float(np.nanmedian(scenes))}
+    return {"slider_label_ms": labels, "slider_scene_ms": scenes}
 
 
 _SEND = """([name, position]) => {
@@ -258,7 +308,7 @@ _SEND = """([name, position]) => {
 }"""
 
 
-def _gizmo(page, foot_mm: np.ndarray, text: tuple[str, str], probes: int) -> dict[str, float]:
+def _gizmo(page, foot_mm: np.ndarray, text: tuple[str, str], probes: int) -> dict[str, list[float]]:
     page.evaluate(
         "() => window.__viserMutable.sendMessage({type: 'TransformControlsDragStartMessage', "
         "name: '/foot_gizmo', owner: ''})"
@@ -277,7 +327,7 @@ def _gizmo(page, foot_mm: np.ndarray, text: tuple[str, str], probes: int) -> dic
         "() => window.__viserMutable.sendMessage({type: 'TransformControlsDragEndMessage', "
         "name: '/foot_gizmo', owner: ''})"
     )
-    return {"gizmo_label_ms": float(np.nanmedian(labels)), "gizmo_scene_ms": float(np.nanmedian(scenes))}
+    return {"gizmo_label_ms": labels, "gizmo_scene_ms": scenes}
 
 
 def _drag(page, foot_mm: np.ndarray, seconds: float) -> float:

@@ -23,6 +23,7 @@ from app.kinematics import Leg
 from app.model import ModelFiles
 from app.viewer.camera import covered, preset_view
 from app.viewer.controller import DEFAULT_STRAIGHT_MARGIN, LegController, Policy, Pose
+from app.viewer.pacing import Pacer
 from app.viewer.panels.demos import DemoPanel
 from app.viewer.panels.hardware import HardwarePanel
 from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
@@ -101,6 +102,8 @@ class LegApp:
         self.hardware = HardwarePanel(
             server, self.controller, on_leg_changed=self._leg_changed, bridge=bridge
         )
+        # The panels' numbers follow a drag at a reading rate; the leg follows every event.
+        self.panels = Pacer(self._show_panels, lock=self.controller.lock)
         self._stop = threading.Event()
         self._tabs_lock = threading.Lock()
         self.tabs: dict[int, tuple[TabView, TabPlots]] = {}
@@ -119,6 +122,7 @@ class LegApp:
             with self.controller.lock:
                 pose = self.controller.drag_end()
                 self.scene.drag_ended(pose)
+                self.panels.flush()
                 self.theta3.show(pose, force=True)  # the window skipped during the drag
             return
         self.controller.drag_to(target_m)
@@ -149,10 +153,7 @@ class LegApp:
         # Under the controller's lock: every client sees the same sequence of poses.
         with self.server.atomic():
             self.scene.show(pose)
-            self.foot.show(pose)
-            self.servos.show(pose)
-            self.theta3.show(pose)
-            self.readouts.show(pose)
+            self.panels.offer(pose)
             self.demos.show(pose)
             with self._tabs_lock:
                 views = [view for view, _ in self.tabs.values()]
@@ -160,6 +161,13 @@ class LegApp:
                 view.show(pose)
         # Last, outside the GUI batch: the bridge only takes the newest command and returns.
         self.hardware.show(pose)
+
+    def _show_panels(self, pose: Pose) -> None:
+        with self.server.atomic():
+            self.foot.show(pose)
+            self.servos.show(pose)
+            self.theta3.show(pose)
+            self.readouts.show(pose)
 
     def _leg_changed(self, leg: Leg) -> None:
         # A new calibration (trim, direction): same geometry, new pulses.
@@ -177,6 +185,7 @@ class LegApp:
 
     def close(self) -> None:
         """Stop the app's threads, the bridge and the server."""
+        self.panels.close()
         self.workspace.close()
         self.demos.close()
         self.hardware.close()

@@ -97,10 +97,15 @@ class LegScene:
         # is drawn again per light), and the leg's own shadows were barely visible.
         scene.configure_default_lights(enabled=True, cast_shadow=False)
         reach_mm = (leg.femur + leg.tibia) * MM
+        # The ground spans the leg's reach round the hip. Measured in the page during a 60 Hz
+        # drag (software WebGL, GPU process ms a frame): viser's grid shader costs in proportion
+        # to the window it covers, 247-292 ms at twice this width against 181 with no grid and
+        # 210-220 at this width; the same grid as line segments, thin boxes or a texture cost
+        # more, not less (344, 605-684, 328-372).
         scene.add_grid(
             "/ground",
-            width=4 * reach_mm,
-            height=4 * reach_mm,
+            width=2 * reach_mm,
+            height=2 * reach_mm,
             cell_size=5.0,
             section_size=25.0,
             position=(0.0, 0.0, -reach_mm - 2.0),
