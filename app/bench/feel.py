@@ -173,8 +173,10 @@ would be compared at whatever resolution their own history had left them."""
 
 def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     """Slider and gizmo latency and the shown drag rate, antleg against the stock baseline."""
-    probes = 6 if quick else 20
-    seconds = 3.0 if quick else 8.0
+    # A page shows an input within a few of its slow frames, so one probe is a coarse sample:
+    # the full run takes 32 of each kind and 12 s of drag from each page, in four turns.
+    probes = 8 if quick else 32
+    seconds = 4.0 if quick else 12.0
 
     def drive(browser) -> list[Figure]:
         with _antleg(leg) as (url, foot_mm, lens):

@@ -165,7 +165,9 @@ class Theta3Panel:
                 hint="roll of the leg plane about the femur: the posture changes, the foot stays. "
                 "The slider spans the θ3 that reach the current foot.",
             )
-            self.window = gui.add_markdown("")
+            # HTML, not markdown: while the foot is dragged it changes ten times a second, and
+            # the page sets HTML as it is instead of parsing it into components.
+            self.window = gui.add_html("")
         by_label = {label: key for key, label in POLICIES.items()}
 
         @self.policy.on_update
@@ -204,9 +206,10 @@ class Theta3Panel:
         if hi_deg - lo_deg < 0.5:
             hi_deg = lo_deg + 0.5
         self.theta3.min, self.theta3.max = lo_deg, hi_deg
-        text = f"reaches this foot for θ3 in **{_deg(lo_deg)} … {_deg(hi_deg)}°**"
+        text = f"reaches this foot for θ3 in <b>{_deg(lo_deg)} … {_deg(hi_deg)}°</b>"
         if window is None:
             text = "this foot has no θ3 window (singular pose)"
+        text = f'<div style="font-size:14px">{text}</div>'
         if text != self.window.content:
             self.window.content = text
 
