@@ -102,7 +102,8 @@ class LegApp:
         self.hardware = HardwarePanel(
             server, self.controller, on_leg_changed=self._leg_changed, bridge=bridge
         )
-        # The panels' numbers follow a drag at a reading rate; the leg follows every event.
+        # During a drag the leg and the foot fields answer every event; the other numbers
+        # follow 50 ms later, 20 times a second (app/viewer/pacing.py says why).
         self.panels = Pacer(self._show_panels, lock=self.controller.lock)
         self._stop = threading.Event()
         self._tabs_lock = threading.Lock()
@@ -153,6 +154,7 @@ class LegApp:
         # Under the controller's lock: every client sees the same sequence of poses.
         with self.server.atomic():
             self.scene.show(pose)
+            self.foot.show(pose)  # what a drag moves answers with the leg; the rest is paced
             self.panels.offer(pose)
             self.demos.show(pose)
             with self._tabs_lock:
@@ -164,7 +166,6 @@ class LegApp:
 
     def _show_panels(self, pose: Pose) -> None:
         with self.server.atomic():
-            self.foot.show(pose)
             self.servos.show(pose)
             self.theta3.show(pose)
             self.readouts.show(pose)

@@ -1,13 +1,14 @@
-"""Paced panels: during a drag, the numbers follow at a reading rate while the leg follows every event.
+"""Paced panels: during a drag the leg and the foot answer first, the other numbers 50 ms later.
 
-A drag sends up to 60 poses a second. The 3-D leg must follow each one, but the panel's numbers
-(foot fields, servo sliders and their pulses, θ3, the readout table) are read, not watched:
-measured in the page (`antleg bench --only feel`), every GUI message costs the page's main
-thread about as much as any other, whatever the widget, and a software-rendered page spends
-on them the time it needs to redraw the leg. So while poses of a continuous kind arrive
-faster than `period_s`, the panels show the newest of them at most once per `period_s`, and
-the last pose of a drag is always shown. A pose of any other kind (a jog, a typed target,
-Home) is shown at once, so nothing a person types or clicks ever waits.
+A drag sends up to 60 poses a second. The 3-D leg and the foot's own fields must follow each
+one; the other numbers (servo sliders and their pulses, θ3, the readout table) are read, not
+watched. Measured in the page (`antleg bench --only feel`): a software-rendered page takes every
+message that arrived since its last frame into the next one, so the frame that first shows a
+drag event also re-renders every widget the event changed, and shows the leg later. So a pose
+of a continuous kind reaches these panels `period_s` after it arrived, as the newest pose of the
+stream by then: at most 1/`period_s` times a second, never more than `period_s` late, and the
+last pose of a drag is always shown. A pose of any other kind (a jog, a typed target, Home) is
+shown at once, so nothing a person types or clicks ever waits.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from app.viewer.controller import Pose
 __all__ = ["CONTINUOUS", "PANEL_PERIOD_S", "Pacer"]
 
 PANEL_PERIOD_S = 0.05
-"""Panels follow a drag at most 20 times a second: faster than numbers can be read."""
+"""Panels follow a drag 20 times a second, 50 ms behind it at most: faster than numbers are read."""
 
 CONTINUOUS = frozenset({"drag"})
 """Pose sources that come as a stream (the gizmo); every other pose is shown at once."""
@@ -34,13 +35,12 @@ class _Lock(Protocol):
 
 
 class Pacer:
-    """Calls `show(pose)` for every pose, except inside a fast stream of continuous poses.
+    """Calls `show(pose)` at once for most poses, and a period after it for a continuous one.
 
     `offer` is called under `lock` (the controller's), and the trailing pose is shown under it
     too, so panels see poses in order and never one older than what they already show.
 
     Example:
-        >>> import threading
         >>> from app.kinematics import Leg
         >>> from app.viewer.controller import LegController
         >>> shown = []
@@ -48,10 +48,10 @@ class Pacer:
         >>> pacer = Pacer(lambda p: shown.append(p.source), lock=c.lock, period_s=10.0)
         >>> for source in ("jog", "drag", "drag", "drag"):
         ...     pacer.offer(c._make((0.0, 0.0, 0.0, 0.0), source=source, target=None, reason=""))
-        >>> shown  # the first drag pose at once, the next two held back
-        ['jog', 'drag']
+        >>> shown  # the jog at once; the drag poses held (the newest is shown a period later)
+        ['jog']
         >>> pacer.flush(); shown
-        ['jog', 'drag', 'drag']
+        ['jog', 'drag']
         >>> pacer.close()
     """
 
@@ -61,34 +61,31 @@ class Pacer:
         self._show = show
         self._outer = lock
         self.period_s = period_s
-        """The shortest time between two shown poses of one stream (0: show every pose)."""
+        """How long a continuous pose waits for newer ones before it is shown (0: at once)."""
         self._cv = threading.Condition()
         self._pending: Pose | None = None
-        self._last_source = ""
-        self._last_at = -float("inf")
+        self._due = 0.0
+        """When the held pose is shown: a period after the first pose the stream held."""
         self._closed = False
         self._thread = threading.Thread(target=self._run, daemon=True, name="antleg-panels")
         self._thread.start()
 
     def offer(self, pose: Pose) -> None:
         """Show `pose` now, or hold it as the stream's newest (called under the lock)."""
-        now = time.monotonic()
         with self._cv:
-            streaming = pose.source in CONTINUOUS and self._last_source in CONTINUOUS
-            if streaming and now - self._last_at < self.period_s:
+            if pose.source in CONTINUOUS and self.period_s > 0.0:
+                if self._pending is None:
+                    self._due = time.monotonic() + self.period_s
                 self._pending = pose
                 self._cv.notify()
                 return
             self._pending = None
-            self._last_source, self._last_at = pose.source, now
         self._show(pose)
 
     def flush(self) -> None:
         """Show the held pose now, if any (called under the lock: the drag ended)."""
         with self._cv:
             pose, self._pending = self._pending, None
-            if pose is not None:
-                self._last_source, self._last_at = pose.source, time.monotonic()
         if pose is not None:
             self._show(pose)
 
@@ -106,10 +103,14 @@ class Pacer:
                     self._cv.wait()
                 if self._closed:
                     return
-                due = self._last_at + self.period_s
-            delay = due - time.monotonic()
-            if delay > 0.0:
-                time.sleep(delay)
-            # The controller's lock first, as in `offer`: a pose shown meanwhile clears the held one.
+                delay = self._due - time.monotonic()
+                if delay > 0.0:
+                    self._cv.wait(delay)  # a newer pose, or one shown meanwhile, wakes it early
+                    continue
+            # The controller's lock first, as in `offer`; the held pose may have been shown
+            # meanwhile, or replaced by the first of a new stream, not yet due.
             with self._outer:
-                self.flush()
+                with self._cv:
+                    due = self._pending is not None and self._due <= time.monotonic()
+                if due:
+                    self.flush()
