@@ -13,9 +13,8 @@ one text. Measured in the page, on its own clock:
    the page shows per second.
 
 The page's render loop is the limit here, so the figures are medians over repeated probes.
-Both pages are open at once and take turns, a round each (an idle viser page draws nothing),
-both at the same fixed pixel ratio: the machine's drift and viser's adaptive resolution then
-treat the two apps alike.
+The two apps take turns, each turn in a fresh page, both at the same fixed pixel ratio: the
+machine's drift, one page's luck and viser's adaptive resolution then treat the two alike.
 """
 
 from __future__ import annotations
@@ -82,14 +81,7 @@ _PROBE = """(() => {
     P.label = null; P.scene = null; P.t0 = performance.now();
   };
   document.addEventListener("keydown", () => { if (P.t0 === -1) P.t0 = performance.now(); }, true);
-  // The watcher runs only while its page is measured: a waiting page's own frame loop would
-  // take the core from the page being measured.
-  P.run = on => {
-    if (on && !P.running) { P.running = true; P.lastQ = null; requestAnimationFrame(frame); }
-    if (!on) P.running = false;
-  };
   const frame = () => {
-    if (!P.running) return;
     requestAnimationFrame(frame);
     const now = performance.now();
     const o = node();
@@ -100,7 +92,7 @@ _PROBE = """(() => {
     if (P.label === null && read() !== text) P.label = now - P.t0;
     if (P.scene === null && q !== quat) P.scene = now - P.t0;
   };
-  P.run(true);
+  requestAnimationFrame(frame);
 })();"""
 
 
@@ -162,8 +154,9 @@ class BaselineApp:
 
 
 ROUNDS = 4
-"""The two pages take turns this many times (ABBA…): a machine whose speed drifts during the
-run slows both alike, and the ratio stays a comparison of the apps."""
+"""The two apps take turns this many times (ABBA…), each turn in a page of its own: a machine
+whose speed drifts during the run slows both alike, and no one page's luck decides. Two
+identical pages of one app, measured in turns, differed by up to 1.8× in their medians."""
 
 FIXED_DPR = 1.0
 """Both pages draw at the window's full resolution. viser lowers a page's pixel ratio by up to
@@ -174,7 +167,7 @@ would be compared at whatever resolution their own history had left them."""
 def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     """Slider and gizmo latency and the shown drag rate, antleg against the stock baseline."""
     # A page shows an input within a few of its slow frames, so one probe is a coarse sample:
-    # the full run takes 32 of each kind and 12 s of drag from each page, in four turns.
+    # the full run takes 32 of each kind and 12 s of drag from each app, in four turns.
     probes = 8 if quick else 32
     seconds = 4.0 if quick else 12.0
 
@@ -182,16 +175,19 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
         with _antleg(leg) as (url, foot_mm, lens):
             base = BaselineApp(leg, camera=lens)
             try:
-                ours = _Page(browser, url, foot_mm, baseline=False)
-                theirs = _Page(browser, f"http://127.0.0.1:{base.server.get_port()}", foot_mm, baseline=True)
-                try:
-                    for k in range(ROUNDS):
-                        for page in (ours, theirs) if k % 2 == 0 else (theirs, ours):
-                            page.run_round(probes=-(-probes // ROUNDS), seconds=seconds / ROUNDS)
-                    return _figures(ours.figures(), theirs.figures())
-                finally:
-                    ours.close()
-                    theirs.close()
+                urls = {False: url, True: f"http://127.0.0.1:{base.server.get_port()}"}
+                tallies = {False: _Tally(), True: _Tally()}
+                for k in range(ROUNDS):
+                    for baseline in (False, True) if k % 2 == 0 else (True, False):
+                        page = _Page(browser, urls[baseline], foot_mm, baseline=baseline)
+                        try:
+                            tally = tallies[baseline]
+                            tally.add(page, probes=-(-probes // ROUNDS), seconds=seconds / ROUNDS)
+                            if k == ROUNDS - 1:
+                                tally.fps = _fps(page.page)
+                        finally:
+                            page.close()
+                return _figures(tallies[False].figures(), tallies[True].figures())
             finally:
                 base.close()
 
@@ -209,19 +205,43 @@ def _antleg(leg: Leg) -> Iterator[tuple[str, np.ndarray, Lens]]:
         app.close()
 
 
+class _Tally:
+    """One app's samples over its turns."""
+
+    def __init__(self) -> None:
+        self.samples: dict[str, list[float]] = {
+            k: [] for k in ("slider_label_ms", "slider_scene_ms", "gizmo_label_ms", "gizmo_scene_ms")
+        }
+        self.moves, self.seconds, self.fps = 0.0, 0.0, math.nan
+
+    def add(self, page: _Page, *, probes: int, seconds: float) -> None:
+        """A turn: slider keys, gizmo updates, and a stretch of 60 Hz drag."""
+        # Keys alternate End / Home across turns (the slider is the server's), so every press moves it.
+        got = _slider(page.page, page.slider_text, probes, start=len(self.samples["slider_label_ms"]))
+        got |= _gizmo(page.page, page.foot_mm, page.foot_text, probes)
+        for key, value in got.items():
+            self.samples[key] += value
+        self.moves += _drag(page.page, page.foot_mm, seconds) * seconds
+        self.seconds += seconds
+
+    def figures(self) -> dict[str, float]:
+        """Medians of every probe, the moves shown per second of drag, and the idle frame rate."""
+        out = {
+            k: float(np.nanmedian(v)) if np.isfinite(v).any() else math.nan for k, v in self.samples.items()
+        }
+        out["drag_shown_per_s"] = self.moves / self.seconds if self.seconds else math.nan
+        out["fps"] = self.fps
+        return out
+
+
 class _Page:
-    """One app's page, measured a round at a time while the other page waits (an idle viser
-    page draws nothing: it renders on demand)."""
+    """One app's page for one turn; the other app's page is closed meanwhile."""
 
     def __init__(self, browser, url: str, foot_mm: np.ndarray, *, baseline: bool) -> None:
         self.context = browser.new_context(viewport=VIEWPORT)
         self.context.add_init_script(probe_script())
         self.page = page = self.context.new_page()
         self.foot_mm = foot_mm
-        self.samples: dict[str, list[float]] = {
-            k: [] for k in ("slider_label_ms", "slider_scene_ms", "gizmo_label_ms", "gizmo_scene_ms")
-        }
-        self.moves, self.seconds = 0.0, 0.0
         page.goto(url + ("&" if "?" in url else "?") + f"fixedDpr={FIXED_DPR}")
         page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=120_000)
         page.wait_for_function(
@@ -239,29 +259,6 @@ class _Page:
             uuid = page.locator("label", has_text="ch1 (°)").first.get_attribute("for")
             field = page.locator("label", has_text="x (mm)").first.get_attribute("for")
             self.slider_text, self.foot_text = (f'label[for="{uuid}"]', ""), (f'[id="{field}"]', "")
-        page.evaluate("() => window.__feel.run(false)")
-
-    def run_round(self, *, probes: int, seconds: float) -> None:
-        """A share of each probe: slider keys, gizmo updates, and a stretch of 60 Hz drag."""
-        self.page.evaluate("() => window.__feel.run(true)")
-        # Keys alternate End / Home across rounds, so every press moves the slider.
-        done = len(self.samples["slider_label_ms"])
-        got = _slider(self.page, self.slider_text, probes, start=done)
-        got |= _gizmo(self.page, self.foot_mm, self.foot_text, probes)
-        for key, value in got.items():
-            self.samples[key] += value
-        self.moves += _drag(self.page, self.foot_mm, seconds) * seconds
-        self.seconds += seconds
-        self.page.evaluate("() => window.__feel.run(false)")
-
-    def figures(self) -> dict[str, float]:
-        """Medians of every probe, the moves shown per second of drag, and the idle frame rate."""
-        out = {
-            k: float(np.nanmedian(v)) if np.isfinite(v).any() else math.nan for k, v in self.samples.items()
-        }
-        out["drag_shown_per_s"] = self.moves / self.seconds if self.seconds else math.nan
-        out["fps"] = _fps(self.page)
-        return out
 
     def close(self) -> None:
         """Close the page."""
