@@ -48,7 +48,8 @@ def test_no_two_labels_overlap(page, app, button):
     client = next(iter(app.server.get_clients().values()))
     page.get_by_role("button", name=button, exact=True).click()
     expected = app.view.preset(PRESETS[button], client.camera).position
-    wait_until(lambda: np.allclose(client.camera.position, expected, atol=1e-3))
+    # The page moves its camera and reports it back: slow when the whole suite loads the machine.
+    wait_until(lambda: np.allclose(client.camera.position, expected, atol=1e-3), timeout=60.0)
     time.sleep(1.0)  # the page has drawn the new camera
     boxes = label_boxes(page)
     assert sorted(b["text"] for b in boxes) == sorted(
