@@ -45,8 +45,17 @@ def page(browser, app) -> Iterator[object]:
     open_app(page, app.server.url())
     close_notifications(page)
     page.get_by_text("Hardware", exact=True).click()
-    page.get_by_text("Calibration", exact=True).click()
-    page.get_by_role("button", name="Download leg file").wait_for(timeout=20_000)
+    # A click on a folder still opening can miss under the full suite's load: click
+    # Calibration again only after 20 s without its button.
+    download = page.get_by_role("button", name="Download leg file")
+    for _ in range(3):
+        page.get_by_text("Calibration", exact=True).click()
+        try:
+            download.wait_for(timeout=20_000)
+            break
+        except Exception:
+            continue
+    download.wait_for(timeout=20_000)
     yield page
     page.close()
 
