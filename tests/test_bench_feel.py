@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from app.bench.feel import BaselineApp, Lens, _figures, probe_script
+from app.bench.feel import MOVING_LINKS, PROBE_TIMEOUT_S, BaselineApp, Lens, _figures, _Tally, probe_script
 from app.kinematics import Leg
 
 
@@ -17,6 +17,7 @@ def _record(scale: float) -> dict[str, float]:
         "gizmo_label_ms": 90.0 * scale,
         "gizmo_scene_ms": 95.0 * scale,
         "drag_shown_per_s": 20.0 / scale,
+        "missed": 0.0,
         "fps": 30.0,
     }
 
@@ -47,4 +48,21 @@ def test_the_baseline_moves_its_leg_and_writes_its_texts():
         assert tuple(app.server.initial_camera.look_at) == pytest.approx(lens.look_at)
     finally:
         app.close()
-    assert probe_script("/femur").count('endsWith("/femur")') == 1
+    # The probe watches every moving link, so a move that leaves one link's frame as it was
+    # (the femur's roll, for a foot moved along x at θ3 = 0) still shows.
+    script = probe_script()
+    assert all(f"|{link}|" in f"|{script.split('/(')[1].split(')$')[0]}|" for link in MOVING_LINKS)
+    assert {"femur", "tibia", "shaft_1"} <= set(MOVING_LINKS)
+
+
+def test_a_probe_the_page_never_showed_counts_as_its_timeout_and_is_reported():
+    tally = _Tally()
+    tally.samples["gizmo_scene_ms"] = [100.0, math.nan, math.nan]
+    tally.samples["slider_label_ms"] = [100.0, 120.0, 140.0]
+    got = tally.figures()
+    # Dropped, the misses would leave a median of 100 ms; counted, the page is as slow as it was.
+    assert got["gizmo_scene_ms"] == PROBE_TIMEOUT_S * 1e3 and got["slider_label_ms"] == 120.0
+    assert got["missed"] == 2
+    figures = {f.key: f for f in _figures(dict(_record(1.0), missed=2.0), _record(1.0))}
+    assert figures["feel_missed"].value == 2 and not figures["feel_missed"].met
+    assert {f.key: f for f in _figures(_record(1.0), _record(1.0))}["feel_missed"].met

@@ -186,3 +186,23 @@ def test_framing_keeps_a_refused_target_in_view_and_fits_left_of_the_panel(app):
     ndc_x = float(np.dot(centre - np.asarray(view.position), right)) / (depth * math.tan(fov / 2) * aspect)
     assert ndc_x == pytest.approx(-cover)  # the middle of the visible part, not of the window
     app.controller.home()
+
+
+def test_plots_get_data_only_in_a_tab_that_shows_them(app):
+    """Hidden plots cost a page nothing: no data is sent until the tab asks for them."""
+    _, plots = app.open_tab(app.server)
+    assert not plots.show_plots.value and not plots.plot_inputs.visible and not plots.pause.visible
+    before = plots.plot_inputs.data
+    for k in range(5):  # the leg moves: the plot thread has a window of motion to draw
+        app.controller.drag_to((0.012 + 0.001 * k, 0.004, -0.041))
+        time.sleep(0.05)
+    time.sleep(0.5)  # five periods of the 10 Hz plot thread
+    assert plots.plot_inputs.data is before, "a hidden plot was sent data"
+    plots.show_plots.value = True  # fires the callback as the page's checkbox does
+    assert plots.plot_inputs.visible and plots.plot_foot.visible and plots.pause.visible
+    _wait(lambda: plots.plot_inputs.data is not before, timeout=5.0)
+    t = plots.plot_inputs.data[0]
+    assert t[-1] == 0.0 and len(t) > 2  # the recent motion, up to now
+    plots.show_plots.value = False
+    assert not plots.plot_foot.visible
+    app.demos.remove_plots(plots)

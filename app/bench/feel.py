@@ -6,11 +6,12 @@ baseline in the same run: viser with `ViserUrdf` of the same URDF, one slider an
 one text. Measured in the page, on its own clock:
 
 1. **slider**: a key (End / Home, alternately) on the ch1 slider's thumb → the first animation
-   frame whose label text has changed, and the first whose femur frame has turned;
+   frame whose label text has changed, and the first in which the leg has moved (any frame of
+   its moving links turned);
 2. **gizmo**: one gizmo update, sent as the gizmo sends it (the page's own websocket) → the first
-   frame whose foot text has changed, and whose femur frame has turned;
-3. **drag**: the gizmo's updates at 60 Hz for a few seconds → how many changes of the femur frame
-   the page shows per second.
+   frame whose foot text has changed, and the first in which the leg has moved;
+3. **drag**: the gizmo's updates at 60 Hz for a few seconds → how many frames a second show the
+   leg moved.
 
 The page's render loop is the limit here, so the figures are medians over repeated probes.
 The two apps take turns, each turn in a fresh page, both at the same fixed pixel ratio: the
@@ -59,12 +60,18 @@ RATE_HZ = 60.0
 # a text node and a scene node have changed, and counts the frames in which the scene node moved.
 _PROBE = """(() => {
   const P = (window.__feel = {t0: null, label: null, scene: null, moves: 0, counting: false});
-  let text = null, quat = null;
-  const node = () => {
+  let text = null, pose = null;
+  // The leg's pose: every joint frame of the URDF's moving links (the same names in both apps).
+  const LINK = new RegExp("/(@LINKS@)$");
+  let frames = [], seen = -1;
+  const legPose = () => {
     const m = window.__viserMutable;
     if (!m) return null;
-    const name = Object.keys(m.nodeRefFromName).find(n => n.endsWith("@FRAME@"));
-    return name ? m.nodeRefFromName[name] : null;
+    const names = Object.keys(m.nodeRefFromName);
+    if (names.length !== seen) { seen = names.length; frames = names.filter(n => LINK.test(n)); }
+    if (frames.length === 0) return null;
+    const turn = n => { const o = m.nodeRefFromName[n]; return o ? o.quaternion.toArray().join() : ""; };
+    return frames.map(turn).join(";");
   };
   const read = () => {
     const el = document.querySelector(P.selector || "body");
@@ -76,29 +83,45 @@ _PROBE = """(() => {
   };
   P.arm = (selector, pattern) => {
     P.selector = selector; P.pattern = pattern ? new RegExp(pattern) : null;
-    text = read(); const o = node();
-    quat = o ? o.quaternion.toArray().join() : null;
+    text = read(); pose = legPose();
     P.label = null; P.scene = null; P.t0 = performance.now();
   };
   document.addEventListener("keydown", () => { if (P.t0 === -1) P.t0 = performance.now(); }, true);
   const frame = () => {
     requestAnimationFrame(frame);
     const now = performance.now();
-    const o = node();
-    const q = o ? o.quaternion.toArray().join() : null;
+    const q = legPose();
     if (P.counting && q !== null && q !== P.lastQ) { P.moves += 1; }
     P.lastQ = q;
     if (P.t0 === null || P.t0 < 0) return;
     if (P.label === null && read() !== text) P.label = now - P.t0;
-    if (P.scene === null && q !== quat) P.scene = now - P.t0;
+    if (P.scene === null && q !== pose) P.scene = now - P.t0;
   };
   requestAnimationFrame(frame);
 })();"""
 
+MOVING_LINKS = (
+    "shaft_1",
+    "shaft_2",
+    "shaft_3",
+    "shaft_4",
+    "distal_1",
+    "distal_2",
+    "distal_3",
+    "distal_4",
+    "femur",
+    "crank",
+    "tibia",
+    "coupler",
+)
+"""The links whose frames a pose turns: the probe counts the leg as moved when any of them turned.
+(One link is not enough: a foot moved along x at a θ3 of zero turns the shafts and the knee,
+not the femur's roll, so a probe of the femur alone saw nothing in the baseline's page.)"""
 
-def probe_script(frame_suffix: str = "/femur") -> str:
-    """The page script that watches a text and the scene node whose name ends in `frame_suffix`."""
-    return _PROBE.replace("@FRAME@", frame_suffix)
+
+def probe_script(links: tuple[str, ...] = MOVING_LINKS) -> str:
+    """The page script that watches a text and the frames of `links` (the leg's pose)."""
+    return _PROBE.replace("@LINKS@", "|".join(links))
 
 
 class BaselineApp:
@@ -152,6 +175,9 @@ class BaselineApp:
         """Stop the server."""
         self.server.stop()
 
+
+PROBE_TIMEOUT_S = 5.0
+"""How long a probe waits for the page to show the input (a page here draws a frame in 0.1–0.5 s)."""
 
 ROUNDS = 4
 """The two apps take turns this many times (ABBA…), each turn in a page of its own: a machine
@@ -225,10 +251,19 @@ class _Tally:
         self.seconds += seconds
 
     def figures(self) -> dict[str, float]:
-        """Medians of every probe, the moves shown per second of drag, and the idle frame rate."""
-        out = {
-            k: float(np.nanmedian(v)) if np.isfinite(v).any() else math.nan for k, v in self.samples.items()
-        }
+        """Medians of every probe, the moves shown per second of drag, and the idle frame rate.
+
+        A probe the page never showed counts as its timeout: dropping it would let a page
+        that misses changes look faster. How many were missed is a figure of its own.
+        """
+        out: dict[str, float] = {}
+        missed = 0
+        for key, values in self.samples.items():
+            ms = np.asarray(values, dtype=float)
+            missed += int(np.isnan(ms).sum())
+            counted = np.where(np.isnan(ms), PROBE_TIMEOUT_S * 1e3, ms)
+            out[key] = float(np.median(counted)) if ms.size else math.nan
+        out["missed"] = float(missed)
         out["drag_shown_per_s"] = self.moves / self.seconds if self.seconds else math.nan
         out["fps"] = self.fps
         return out
@@ -265,7 +300,7 @@ class _Page:
         self.context.close()
 
 
-def _wait_probe(page, timeout_s: float = 5.0) -> tuple[float, float]:
+def _wait_probe(page, timeout_s: float = PROBE_TIMEOUT_S) -> tuple[float, float]:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         got = page.evaluate("() => [window.__feel.label, window.__feel.scene]")
@@ -410,6 +445,14 @@ def _figures(ours: dict[str, float], theirs: dict[str, float]) -> list[Figure]:
             "x",
             ">= 0.7",
             share >= 0.7,
+        ),
+        Figure(
+            "feel_missed",
+            f"probes the pages never showed within {PROBE_TIMEOUT_S:.0f} s (antleg + baseline)",
+            ours["missed"] + theirs["missed"],
+            "",
+            "== 0",
+            ours["missed"] + theirs["missed"] == 0,
         ),
         Figure("feel_fps", "page frames per s, idle (antleg)", ours["fps"], "1/s"),
         Figure("feel_fps_baseline", "page frames per s, idle (baseline)", theirs["fps"], "1/s"),

@@ -117,10 +117,13 @@ def test_each_tab_keeps_its_view_and_both_see_one_leg(tabs, app):
     wait_until(lambda: np.allclose(cam_one.position, expected, atol=1e-3))
     time.sleep(1.0)
     assert np.allclose(cam_two.position, before, atol=1e-6)
-    # Plots: pausing in tab one leaves tab two's running.
+    # Plots: showing and pausing them in tab one leaves tab two's as they were.
     plots_one, plots_two = (app.tabs[cid][1] for cid in sorted(app.tabs))
     one.get_by_text("Demos", exact=True).click()
     one.get_by_text("Plots", exact=True).click()
+    one.locator("label", has_text="show plots").first.click()
+    wait_until(lambda: plots_one.live)
+    assert not plots_two.show_plots.value  # shown in tab one only
     one.get_by_role("button", name="Pause plots").click()
     wait_until(lambda: plots_one.paused.is_set())
     assert not plots_two.paused.is_set()

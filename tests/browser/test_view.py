@@ -203,12 +203,16 @@ def test_free_cloud_coloured_by_force_with_its_legend(page, app):
     _wait_until(lambda: not _scene_has(page, "/workspace/free"))
 
 
-def test_plots_show_four_styles_pause_and_keep_an_honest_time_axis(page, app):
+def test_plots_show_on_request_in_four_styles_pause_and_keep_an_honest_time_axis(page, app):
     page.get_by_text("Demos", exact=True).click()
     _choose(
         page, "demo", next(label for label, name in app.demos._by_label.items() if name == "phase3-pitch")
     )
     page.get_by_text("Plots", exact=True).click()
+    # Hidden plots are not in the page at all (they would redraw ten times a second for nothing).
+    assert page.locator(".uplot").count() == 0
+    page.locator("label", has_text="show plots").first.click()
+    _wait_until(lambda: page.locator(".uplot canvas").count() >= 2)
     page.locator("label", has_text="loop").first.click()
     page.get_by_role("button", name="Play", exact=True).click()
     plot = page.locator(".uplot canvas").first

@@ -211,10 +211,10 @@ class DemoPanel:
         self.status.content = f'<div style="color:{colour}">{html.escape(text)}</div>'
 
     def _plot_loop(self, period: float) -> None:
-        drawn_still: tuple[Pose, int] | None = None
+        drawn_still: tuple[Pose, frozenset[int]] | None = None
         while not self._stop.wait(period):
             with self._plots_lock:
-                tabs = [p for p in self._tab_plots if not p.paused.is_set()]
+                tabs = [p for p in self._tab_plots if p.live]
             if not tabs:
                 continue  # nobody looks: no data computed, no message sent
             pose = self._controller.pose
@@ -225,7 +225,7 @@ class DemoPanel:
             # sending them again changes no pixel but costs every page a redraw (in one feel run
             # an idle antleg page drew 31 frames/s, the baseline's 55, with only the plots moving).
             still = bool(np.all(data[1] == data[1][-1]))
-            key = (pose, len(tabs))
+            key = (pose, frozenset(map(id, tabs)))  # a tab that starts showing gets its first picture
             if still and drawn_still == key:
                 continue
             drawn_still = key if still else None

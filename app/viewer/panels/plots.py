@@ -1,6 +1,9 @@
-"""One tab's live plots: the channels and the foot over the last seconds, with its own pause.
+"""One tab's live plots: the channels and the foot over the last seconds, shown on request.
 
-The data are the leg's (shared); pausing freezes this tab's plots only, while the leg moves on.
+The data are the leg's (shared); showing and pausing are this tab's own. A tab that does not
+show its plots gets no plot data at all: measured in the page (`antleg bench --only feel`),
+two plots redrawn ten times a second while the leg moves took 25–35 ms of the page's main
+thread each time, even inside a closed folder, and delayed the frame after every move.
 """
 
 from __future__ import annotations
@@ -26,14 +29,26 @@ STYLES = (
 
 
 class TabPlots:
-    """A pause button and two plots on `target.gui`, in the caller's folder."""
+    """A show checkbox, a pause button and two plots on `target.gui`, in the caller's folder."""
 
-    def __init__(self, target: viser.ViserServer | viser.ClientHandle) -> None:
+    def __init__(self, target: viser.ViserServer | viser.ClientHandle, *, shown: bool = False) -> None:
         gui = target.gui
         self.paused = threading.Event()
-        self.pause = gui.add_button("Pause plots", hint="freeze the plots in this tab; the leg keeps moving")
-        self.plot_inputs = _plot(gui, "inputs (deg)", ("ch1", "ch2", "ch3", "ch4"))
-        self.plot_foot = _plot(gui, "foot (mm)", ("x", "y", "z"))
+        self.show_plots = gui.add_checkbox(
+            "show plots", shown, hint="draw the live plots in this tab (they redraw ten times a second)"
+        )
+        self.pause = gui.add_button(
+            "Pause plots", hint="freeze the plots in this tab; the leg keeps moving", visible=shown
+        )
+        self.plot_inputs = _plot(gui, "inputs (deg)", ("ch1", "ch2", "ch3", "ch4"), visible=shown)
+        self.plot_foot = _plot(gui, "foot (mm)", ("x", "y", "z"), visible=shown)
+
+        @self.show_plots.on_update
+        def _(_: viser.GuiEvent) -> None:
+            # A hidden plot leaves the page (viser unmounts it); the plot thread then skips it.
+            on = bool(self.show_plots.value)
+            for handle in (self.pause, self.plot_inputs, self.plot_foot):
+                handle.visible = on
 
         @self.pause.on_click
         def _(_: viser.GuiEvent) -> None:
@@ -44,15 +59,20 @@ class TabPlots:
                 self.paused.set()
                 self.pause.label = "Resume plots"
 
+    @property
+    def live(self) -> bool:
+        """Whether this tab wants plot data now: its plots shown and not paused."""
+        return bool(self.show_plots.value) and not self.paused.is_set()
+
     def show(self, t: np.ndarray, inputs_deg: np.ndarray, foot_mm: np.ndarray) -> None:
-        """Draw the last seconds, unless this tab paused its plots."""
-        if self.paused.is_set():
+        """Draw the last seconds, unless this tab hides or paused its plots."""
+        if not self.live:
             return
         self.plot_inputs.data = (t, *inputs_deg.T)
         self.plot_foot.data = (t, *foot_mm.T)
 
 
-def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUplotHandle:
+def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...], *, visible: bool) -> viser.GuiUplotHandle:
     series = (
         viser.uplot.Series(label="t (s)"),
         *(
@@ -63,4 +83,4 @@ def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUpl
     data = (np.array([-PLOT_SECONDS, 0.0]), *(np.zeros(2) for _ in names))
     # The time axis is the last PLOT_SECONDS up to now, whatever plays or stops.
     x = viser.uplot.Scale(time=False, auto=False, range=(-PLOT_SECONDS, 0.0))
-    return gui.add_uplot(data, series, title=title, aspect=2.0, scales={"x": x})
+    return gui.add_uplot(data, series, title=title, aspect=2.0, scales={"x": x}, visible=visible)
