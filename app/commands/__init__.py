@@ -17,7 +17,8 @@ COMMANDS: dict[str, str] = {
     "recording": "serve a .viser recording (antleg play --record) in viser's static client",
     "simboard": "run a simulated servo board on a pty (prints the path to connect to)",
     "ports": "list serial ports (ptys are not listed: a path or pyserial URL can always be typed)",
-    "bench": "benchmarks (one core): IK, drag, workspace, serial bridge, body, emulator, hexapod, flight log",
+    "bench": "benchmarks (one core): IK, drag, the page's feel, workspace, serial bridge, body, emulator, "
+    "hexapod, its page, physics, flight log",
     "hexapod": "the six-legged robot: its viewer, gait checks, playback and description",
     "log": "summarise a flight log (--log FILE.mcap), as text, JSON or one topic as CSV",
 }
