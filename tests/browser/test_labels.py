@@ -47,9 +47,27 @@ def page(browser, app) -> Iterator[object]:
 def test_no_two_labels_overlap(page, app, button):
     client = next(iter(app.server.get_clients().values()))
     page.get_by_role("button", name=button, exact=True).click()
-    expected = app.view.preset(PRESETS[button], client.camera).position
-    # The page moves its camera and reports it back: slow when the whole suite loads the machine.
-    wait_until(lambda: np.allclose(client.camera.position, expected, atol=1e-3), timeout=60.0)
+    # The preset's direction, not its exact position: the page reports its canvas in device
+    # pixels, which viser's adaptive resolution changes under load, and the framing (how much
+    # the panel covers) is computed from them at the click. So: wait until the page's camera
+    # looks from the preset's direction, then until it has stopped moving.
+    expected = np.array(app.view.preset(PRESETS[button], client.camera).direction)
+
+    def direction() -> np.ndarray:
+        d = np.subtract(client.camera.position, client.camera.look_at)
+        return d / np.linalg.norm(d)
+
+    wait_until(lambda: np.allclose(direction(), expected, atol=1e-3), timeout=60.0)
+    settled = [np.array(client.camera.position)]
+
+    def still() -> bool:
+        time.sleep(0.5)
+        now = np.array(client.camera.position)
+        moved = not np.allclose(now, settled[-1], atol=1e-3)
+        settled.append(now)
+        return not moved
+
+    wait_until(still, timeout=60.0)
     time.sleep(1.0)  # the page has drawn the new camera
     boxes = label_boxes(page)
     assert sorted(b["text"] for b in boxes) == sorted(
