@@ -57,7 +57,7 @@ VIEWPORT = {"width": 1280, "height": 800}
 RATE_HZ = 60.0
 
 # Runs in the page: a render-loop watcher that stamps the first frame after an input in which
-# a text node and a scene node have changed, and counts the frames in which the scene node moved.
+# a text node has changed and the leg has moved, and counts the frames in which the leg moved.
 _PROBE = """(() => {
   const P = (window.__feel = {t0: null, label: null, scene: null, moves: 0, counting: false});
   let text = null, pose = null;
