@@ -425,6 +425,7 @@ def _figures(ours: dict[str, float], theirs: dict[str, float]) -> list[Figure]:
             Figure(f"feel_{key}_ratio", f"antleg / baseline, {what}", ratio, "x", "<= 1.3", ratio <= 1.3)
         )
     share = ours["drag_shown_per_s"] / theirs["drag_shown_per_s"] if theirs["drag_shown_per_s"] else math.nan
+    missed = ours["missed"] + theirs["missed"]
     out += [
         Figure(
             "feel_drag_shown_per_s",
@@ -449,10 +450,10 @@ def _figures(ours: dict[str, float], theirs: dict[str, float]) -> list[Figure]:
         Figure(
             "feel_missed",
             f"probes the pages never showed within {PROBE_TIMEOUT_S:.0f} s (antleg + baseline)",
-            ours["missed"] + theirs["missed"],
+            missed,
             "",
             "== 0",
-            ours["missed"] + theirs["missed"] == 0,
+            missed == 0,
         ),
         Figure("feel_fps", "page frames per s, idle (antleg)", ours["fps"], "1/s"),
         Figure("feel_fps_baseline", "page frames per s, idle (baseline)", theirs["fps"], "1/s"),

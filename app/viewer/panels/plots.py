@@ -29,19 +29,20 @@ STYLES = (
 
 
 class TabPlots:
-    """A show checkbox, a pause button and two plots on `target.gui`, in the caller's folder."""
+    """A show checkbox, a pause button and two plots on `target.gui`, in the caller's folder
+    (hidden until the checkbox is ticked)."""
 
-    def __init__(self, target: viser.ViserServer | viser.ClientHandle, *, shown: bool = False) -> None:
+    def __init__(self, target: viser.ViserServer | viser.ClientHandle) -> None:
         gui = target.gui
         self.paused = threading.Event()
         self.show_plots = gui.add_checkbox(
-            "show plots", shown, hint="draw the live plots in this tab (they redraw ten times a second)"
+            "show plots", False, hint="draw the live plots in this tab (they redraw ten times a second)"
         )
         self.pause = gui.add_button(
-            "Pause plots", hint="freeze the plots in this tab; the leg keeps moving", visible=shown
+            "Pause plots", hint="freeze the plots in this tab; the leg keeps moving", visible=False
         )
-        self.plot_inputs = _plot(gui, "inputs (deg)", ("ch1", "ch2", "ch3", "ch4"), visible=shown)
-        self.plot_foot = _plot(gui, "foot (mm)", ("x", "y", "z"), visible=shown)
+        self.plot_inputs = _plot(gui, "inputs (deg)", ("ch1", "ch2", "ch3", "ch4"))
+        self.plot_foot = _plot(gui, "foot (mm)", ("x", "y", "z"))
 
         @self.show_plots.on_update
         def _(_: viser.GuiEvent) -> None:
@@ -72,7 +73,7 @@ class TabPlots:
         self.plot_foot.data = (t, *foot_mm.T)
 
 
-def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...], *, visible: bool) -> viser.GuiUplotHandle:
+def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUplotHandle:
     series = (
         viser.uplot.Series(label="t (s)"),
         *(
@@ -83,4 +84,4 @@ def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...], *, visible: boo
     data = (np.array([-PLOT_SECONDS, 0.0]), *(np.zeros(2) for _ in names))
     # The time axis is the last PLOT_SECONDS up to now, whatever plays or stops.
     x = viser.uplot.Scale(time=False, auto=False, range=(-PLOT_SECONDS, 0.0))
-    return gui.add_uplot(data, series, title=title, aspect=2.0, scales={"x": x}, visible=visible)
+    return gui.add_uplot(data, series, title=title, aspect=2.0, scales={"x": x}, visible=False)
