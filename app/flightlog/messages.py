@@ -5,14 +5,18 @@ anchor (monotonic → wall), and one handler per kind of queued item (a tick, an
 physics step, and each board message). Only the recorder's writer thread calls it after the
 start of the file is written. It also judges board silence: a board that answered and then
 says nothing for `SILENT_S` gets a WARN event stamped when it went quiet.
+
+Each message is encoded once; the same bytes go to the file and to every `MessageSink` (the
+live stream, `app.flightlog.live`). A run may have sinks and no file.
 """
 
 from __future__ import annotations
 
 import collections
 import math
-from collections.abc import Callable, Sequence
-from typing import Any, BinaryIO
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, BinaryIO, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -27,7 +31,7 @@ from app.hardware.drivers import Reply
 from app.hardware.native import AckStatus, BoardState
 from app.hexapod.frames import rotation_rpy
 
-__all__ = ["LEVELS", "SILENT_S", "RunWriter", "quaternion_xyzw"]
+__all__ = ["LEVELS", "SILENT_S", "MessageSink", "RunWriter", "quaternion_xyzw"]
 
 SILENT_S = 1.0
 """A board that answered and then says nothing for this long is reported silent."""
@@ -35,6 +39,16 @@ LEVELS = {"DEBUG": 10, "INFO": 20, "WARN": 30, "ERROR": 40, "FATAL": 50}
 """`rcl_interfaces/Log` levels."""
 CHUNK_BYTES = 256 * 1024
 """A chunk closes at this size, or sooner at the recorder's flush."""
+
+
+class MessageSink(Protocol):
+    """Where encoded messages go besides the file (called on the writer thread: return at once)."""
+
+    def begin(self, *, schemas: Mapping[str, str], now_ns: Callable[[], int]) -> None:
+        """The run starts: its schemas (name → ros2msg text) and its clock (now, as stamps are)."""
+
+    def message(self, topic: str, schema: str, log_time_ns: int, data: bytes) -> None:
+        """One message, CDR-encoded, stamped on the run's clock (wall-anchored ns)."""
 
 
 def quaternion_xyzw(rotation: npt.ArrayLike) -> tuple[float, float, float, float]:
@@ -56,12 +70,14 @@ class RunWriter:
     """Writes one run's MCAP; see the module docstring.
 
     Args:
-        stream: the open file.
+        stream: the open file (None: no file, the sinks only).
         robot: what is driven.
         command: the command line's name, kept in the file's `antleg.run` metadata.
         mono0_ns, wall0_ns: the run's clock anchor (`time.monotonic_ns`, `time.time_ns`).
         boards: the boards' names by index (the recorder appends as bridges are made).
         ticks_from_commands: the first board's commands are the run's ticks.
+        sinks: each gets every message as written to the file (the URDF excepted: a sink
+            publishes its own, whose mesh URIs it can serve).
 
     Raises:
         OSError: the start of the file (header, schemas, metadata, URDF) cannot be written.
@@ -69,7 +85,7 @@ class RunWriter:
 
     def __init__(
         self,
-        stream: BinaryIO,
+        stream: BinaryIO | None,
         robot: RobotInfo,
         *,
         command: str,
@@ -77,8 +93,10 @@ class RunWriter:
         wall0_ns: int,
         boards: list[str],
         ticks_from_commands: bool = False,
+        sinks: Sequence[MessageSink] = (),
     ) -> None:
         self.robot = robot
+        self._sinks = tuple(sinks)
         self.messages = 0
         self._mono0 = mono0_ns
         self._wall0 = wall0_ns
@@ -88,19 +106,25 @@ class RunWriter:
         self._silent: set[int] = set()
         self._tick_index = 0
         self._joint_names = self._all_joint_names()
-        self._writer = Writer(stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self._channels: dict[str, int] = {}
         self._encoders: dict[str, Callable[[Any], bytes]] = {}
         self._schema_ids: dict[str, int] = {}
         self._seq: dict[str, int] = collections.defaultdict(int)
-        self._writer.start(profile="ros2", library="antleg flightlog (mcap)")
         for name, text in SCHEMAS.items():
-            self._schema_ids[name] = self._writer.register_schema(name, SchemaEncoding.ROS2, text.encode())
             self._encoders[name] = compile_encoder(name, text)
-        self._writer.add_metadata("antleg.run", self._run_metadata(command))
-        if robot.urdf is not None:
-            self._write(Topics.ROBOT_DESCRIPTION, "std_msgs/msg/String", mono0_ns, {"data": robot.urdf})
-        self._writer.flush()
+        self._writer: Writer | None = None
+        if stream is not None:
+            writer = self._writer = Writer(stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+            writer.start(profile="ros2", library="antleg flightlog (mcap)")
+            for name, text in SCHEMAS.items():
+                self._schema_ids[name] = writer.register_schema(name, SchemaEncoding.ROS2, text.encode())
+            writer.add_metadata("antleg.run", self._run_metadata(command))
+            if robot.urdf is not None:
+                urdf = {"data": robot.urdf}
+                self._write(Topics.ROBOT_DESCRIPTION, "std_msgs/msg/String", mono0_ns, urdf, sinks=False)
+            writer.flush()
+        for sink in self._sinks:
+            sink.begin(schemas=SCHEMAS, now_ns=self.stamp_now)
         self.handlers: dict[str, Callable[..., None]] = {
             "tick": self._on_tick,
             "event": self._on_event,
@@ -115,10 +139,17 @@ class RunWriter:
 
     def flush(self) -> None:
         """Close the chunk in progress and write it (a crash keeps everything before)."""
-        self._writer.flush()
+        if self._writer is not None:
+            self._writer.flush()
+
+    def stamp_now(self) -> int:
+        """Now on the run's clock, as messages are stamped (wall-anchored ns)."""
+        return self._stamp(time.monotonic_ns())
 
     def finish(self, *, how: str, dropped: int) -> None:
         """The run's end (`antleg.end` metadata), the MCAP summary and footer."""
+        if self._writer is None:
+            return
         self._writer.add_metadata(
             "antleg.end", {"how": how, "dropped": str(dropped), "messages": str(self.messages)}
         )
@@ -135,17 +166,23 @@ class RunWriter:
     def _stamp(self, mono_ns: int) -> int:
         return self._wall0 + (mono_ns - self._mono0)
 
-    def _write(self, topic: str, schema: str, mono_ns: int, message: dict[str, Any]) -> None:
-        channel = self._channels.get(topic)
-        if channel is None:
-            channel = self._writer.register_channel(topic, MessageEncoding.CDR, self._schema_ids[schema])
-            self._channels[topic] = channel
-        seq = self._seq[topic]
-        self._seq[topic] = seq + 1
+    def _write(
+        self, topic: str, schema: str, mono_ns: int, message: dict[str, Any], *, sinks: bool = True
+    ) -> None:
         stamp = self._stamp(mono_ns)
-        self._writer.add_message(
-            channel, log_time=stamp, data=self._encoders[schema](message), publish_time=stamp, sequence=seq
-        )
+        data = self._encoders[schema](message)  # once, for the file and every sink
+        writer = self._writer
+        if writer is not None:
+            channel = self._channels.get(topic)
+            if channel is None:
+                channel = writer.register_channel(topic, MessageEncoding.CDR, self._schema_ids[schema])
+                self._channels[topic] = channel
+            seq = self._seq[topic]
+            self._seq[topic] = seq + 1
+            writer.add_message(channel, log_time=stamp, data=data, publish_time=stamp, sequence=seq)
+        if sinks:
+            for sink in self._sinks:
+                sink.message(topic, schema, stamp, data)
         self.messages += 1
 
     def _header(self, mono_ns: int, frame: str = "") -> dict[str, Any]:

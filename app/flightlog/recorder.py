@@ -8,6 +8,8 @@
   closes a chunk every `flush_s`: a crash or a full disk leaves a file readable up to its last
   complete chunk. A write that fails (ENOSPC) stops the writing; the report says the log was
   cut short and how many messages were dropped.
+- `sinks` (the live stream) get each message as the file does, encoded once; a recorder may
+  have sinks and no file (`output=None`). The caller ends its sinks after `close`.
 
 Example:
     >>> import io
@@ -31,7 +33,7 @@ from typing import Any, BinaryIO
 
 import numpy.typing as npt
 
-from app.flightlog.messages import RunWriter
+from app.flightlog.messages import MessageSink, RunWriter
 from app.flightlog.robot import LogError, RobotInfo
 from app.hardware.drivers import Reply
 from app.textfile import open_for_writing, shown
@@ -122,12 +124,13 @@ class Recorder:
 
     Args:
         output: the path of the `.mcap` file (a regular file: a FIFO, device or folder is
-            refused), or an open binary stream.
+            refused), an open binary stream, or None (no file: the sinks only).
         robot: what is driven.
         command: the command line's name, kept in the file.
         queue_max, flush_s: see `QUEUE_MAX`, `FLUSH_S`.
         ticks_from_commands: the first board's commands are the run's ticks (`antleg serve`:
             the browser produces them, and only the bridge sees them all).
+        sinks: where every message also goes (`RunWriter`'s sinks).
 
     Raises:
         LogError: the file cannot be opened or its start written (one line).
@@ -135,15 +138,17 @@ class Recorder:
 
     def __init__(
         self,
-        output: str | os.PathLike[str] | BinaryIO,
+        output: str | os.PathLike[str] | BinaryIO | None,
         robot: RobotInfo,
         *,
         command: str,
         queue_max: int = QUEUE_MAX,
         flush_s: float = FLUSH_S,
         ticks_from_commands: bool = False,
+        sinks: Sequence[MessageSink] = (),
     ) -> None:
         self.robot = robot
+        self.has_file = output is not None
         self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
         self._queue_max = queue_max
         self._flush_s = flush_s
@@ -153,24 +158,29 @@ class Recorder:
         self._stopping = threading.Event()
         self._closed = False
         self._boards: list[str] = []
-        if isinstance(output, str | os.PathLike):
+        stream: BinaryIO | None
+        if output is None:
+            self.path, stream, self._owns_stream = "<none>", None, False
+        elif isinstance(output, str | os.PathLike):
             self.path = os.fspath(output)
             try:
-                self._stream: BinaryIO = open_for_writing(output)
+                stream = open_for_writing(output)
             except OSError as exc:
                 raise LogError(f"--log {shown(self.path)}: {exc.strerror or exc}") from None
             self._owns_stream = True
         else:
-            self.path, self._stream, self._owns_stream = "<stream>", output, False
+            self.path, stream, self._owns_stream = "<stream>", output, False
+        self._stream = stream
         try:
             self._run_writer = RunWriter(
-                self._stream,
+                stream,
                 robot,
                 command=command,
                 mono0_ns=time.monotonic_ns(),
                 wall0_ns=time.time_ns(),
                 boards=self._boards,
                 ticks_from_commands=ticks_from_commands,
+                sinks=sinks,
             )
         except OSError as exc:
             self._close_stream()
@@ -261,7 +271,8 @@ class Recorder:
             if self._error is None:
                 try:
                     self._run_writer.finish(how=how, dropped=self._dropped)
-                    self._stream.flush()
+                    if self._stream is not None:
+                        self._stream.flush()
                 except OSError as exc:
                     self._error = exc.strerror or str(exc)
             self._close_stream()
@@ -274,7 +285,7 @@ class Recorder:
             return 0
 
     def _close_stream(self) -> None:
-        if self._owns_stream:
+        if self._owns_stream and self._stream is not None:
             try:
                 self._stream.close()
             except OSError as exc:

@@ -26,17 +26,15 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hmac
 import http
 import http.cookies
 import io
-import re
 import socket
 import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import urlsplit
 
 import viser
 import websockets.asyncio.server
@@ -44,7 +42,16 @@ import websockets.exceptions
 from websockets.asyncio.server import ServerConnection
 from websockets.http11 import Request, Response
 
-from app.viewer.tokens import NO_TOKEN, TOKEN_MIN_CHARS, NoToken, is_loopback, new_token
+from app.viewer.tokens import (
+    NO_TOKEN,
+    AccessError,
+    NoToken,
+    is_loopback,
+    new_token,
+    query_token,
+    required_token,
+    same_token,
+)
 
 __all__ = [
     "NO_TOKEN",
@@ -58,16 +65,11 @@ __all__ = [
 ]
 
 _MAX_REPORTS = 20
-_TOKEN_CHARS = re.compile(r"[A-Za-z0-9._~-]+")
 _LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 _WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 
 Origin = tuple[str, str, int]
 """(scheme, host, port) with the scheme and host lower-case and the default port filled in."""
-
-
-class AccessError(ValueError):
-    """A bad `--allow-origin` or `--token`, told in one line."""
 
 
 def parse_origin(text: str) -> Origin:
@@ -137,18 +139,8 @@ class AccessPolicy:
             AccessError: a bad `--allow-origin`, a token too short or with unsafe characters, or
                 no token beyond loopback.
         """
-        if token is NO_TOKEN:
-            if not is_loopback(host):
-                raise AccessError(f"--no-token is for loopback only: binding {host} needs a token")
-            token = None
-        elif token is not None:
-            if not _TOKEN_CHARS.fullmatch(token):
-                raise AccessError("--token may only hold letters, digits and . _ ~ -")
-            if len(token) < TOKEN_MIN_CHARS:
-                raise AccessError(f"--token must be at least {TOKEN_MIN_CHARS} characters")
-        else:
-            token = new_token()
-        return cls(host=host, extra_origins=frozenset(map(parse_origin, allow_origins)), token=token)
+        required = required_token(host, token)
+        return cls(host=host, extra_origins=frozenset(map(parse_origin, allow_origins)), token=required)
 
     @staticmethod
     def cookie_name(port: int) -> str:
@@ -180,12 +172,13 @@ class AccessPolicy:
         local_port: int,
     ) -> Verdict:
         """Judge one HTTP request (`headers` is a mapping with `.get`), websocket or not."""
-        token_in_url = _query_token(path)
+        token_in_url = query_token(path)
         if self.token is not None:
-            if token_in_url is not None and _same(token_in_url, self.token):
+            if token_in_url is not None and same_token(token_in_url, self.token):
                 has_token, fresh = True, True
             else:
-                has_token = _same(_cookie(headers.get("Cookie"), self.cookie_name(local_port)), self.token)
+                cookie = _cookie(headers.get("Cookie"), self.cookie_name(local_port))
+                has_token = same_token(cookie, self.token)
                 fresh = False
             if not has_token:
                 why = "a wrong token" if token_in_url is not None else "no token"
@@ -339,15 +332,6 @@ class GuardedViserServer(viser.ViserServer):
 
 def _to_stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
-
-
-def _same(given: str | None, expected: str) -> bool:
-    return given is not None and hmac.compare_digest(given.encode(), expected.encode())
-
-
-def _query_token(path: str) -> str | None:
-    values = parse_qs(urlsplit(path).query).get("token")
-    return values[-1] if values else None
 
 
 def _cookie(header: str | None, name: str) -> str | None:
