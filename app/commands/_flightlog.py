@@ -16,9 +16,11 @@ from typing import TextIO
 
 import numpy as np
 
+from app.commands._foxglove import open_live
 from app.commands._settings import output_file
 from app.commands.errors import UsageError
 from app.flightlog.description import hexapod_urdf, with_mesh_uris
+from app.flightlog.live import LiveServer
 from app.flightlog.recorder import LogReport, Recorder
 from app.flightlog.robot import LogError, RobotInfo
 from app.hexapod.play import Recording
@@ -44,14 +46,21 @@ def add_log_argument(parser: argparse.ArgumentParser, *, default: object = None)
 def open_log(
     args: argparse.Namespace, robot: RobotInfo, *, ticks_from_commands: bool = False
 ) -> Recorder | None:
-    """The recorder `--log` asks for (None without it); UsageError in one line if it cannot be written."""
+    """The recorder `--log` and `--foxglove` ask for (None without either; with `--foxglove` alone, a
+    recorder with no file); UsageError in one line if the log cannot be written or the stream served."""
     path = getattr(args, "log", None)
-    if not path:
+    live = open_live(args, robot)
+    if not path and live is None:
         return None
     command = getattr(args, "_prog", "antleg").removeprefix("antleg ")
+    sinks = () if live is None else (live,)
     try:
-        return Recorder(path, robot, command=command, ticks_from_commands=ticks_from_commands)
+        return Recorder(
+            path or None, robot, command=command, ticks_from_commands=ticks_from_commands, sinks=sinks
+        )
     except LogError as exc:
+        if live is not None:
+            live.close()
         raise UsageError(str(exc)) from None
 
 
@@ -115,19 +124,30 @@ def logged_run(recorder: Recorder | None) -> Iterator[RunEnd]:
     try:
         yield end
     except KeyboardInterrupt:
-        _report(recorder.close(how="interrupted (Ctrl-C)"), file=sys.stderr)
+        _report(recorder, recorder.close(how="interrupted (Ctrl-C)"), file=sys.stderr)
         raise
     except UsageError as exc:
-        _report(recorder.close(how=f"stopped: {exc}"), file=sys.stderr)
+        _report(recorder, recorder.close(how=f"stopped: {exc}"), file=sys.stderr)
         raise
     except BaseException as exc:
-        _report(recorder.close(how=f"crashed: {type(exc).__name__}: {exc}"), file=sys.stderr)
+        _report(recorder, recorder.close(how=f"crashed: {type(exc).__name__}: {exc}"), file=sys.stderr)
         raise
     report = recorder.close(how=end.how)
     if report.error is not None:
+        _end_live(recorder, wait=False, file=sys.stderr)
         raise UsageError(report.line)
-    _report(report, file=sys.stdout)
+    _report(recorder, report, file=sys.stdout, wait=True)
 
 
-def _report(report: LogReport, *, file: TextIO) -> None:
-    print(report.line, file=file, flush=True)
+def _report(recorder: Recorder, report: LogReport, *, file: TextIO, wait: bool = False) -> None:
+    if recorder.has_file:
+        print(report.line, file=file, flush=True)
+    _end_live(recorder, wait=wait, file=file)
+
+
+def _end_live(recorder: Recorder, *, wait: bool, file: TextIO) -> None:
+    """The live stream, after the recorder: what is still due is sent (a run that went well), then
+    it stops and says what it sent."""
+    for sink in recorder.sinks:
+        if isinstance(sink, LiveServer):
+            print((sink.end() if wait else sink.close()).line, file=file, flush=True)

@@ -16,6 +16,7 @@ import argparse
 import math
 
 from app.commands._flightlog import add_log_argument, hexapod_info, logged_run, open_log
+from app.commands._foxglove import records_run
 from app.commands._output import dumps, tidy
 from app.commands.errors import UsageError
 from app.flightlog.messages import quaternion_xyzw
@@ -84,10 +85,10 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
             check_size(walk.gait, args.cycles, dt_s=opt.timestep_s)
     except ValueError as exc:
         raise UsageError(f"--cycles: {exc}") from None
-    if (args.export or args.record or getattr(args, "log", None)) and len(walks) != 1:
-        raise UsageError("--export, --record and --log take one gait: add --gait")
-    if getattr(args, "log", None) and args.sweep:
-        raise UsageError("--log records one simulated walk, not a sweep")
+    if (args.export or args.record or records_run(args)) and len(walks) != 1:
+        raise UsageError("--export, --record, --log and --foxglove take one gait: add --gait")
+    if records_run(args) and args.sweep:
+        raise UsageError("--log and --foxglove record one simulated walk, not a sweep")
     try:
         if args.sweep:
             return _sweep(robot, args, walks, opt)
@@ -95,7 +96,7 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
         if args.export or args.record:
             (fig,) = results.values()
             _outputs(robot, args, fig)
-        if getattr(args, "log", None):
+        if records_run(args):
             (fig,) = results.values()
             _log(robot, args, fig.run)
     except SimulationDiverged as exc:
@@ -173,6 +174,7 @@ def _log(robot: Robot, args: argparse.Namespace, run: Run) -> None:
                 contact_force_n=s.forces,
                 torque_nm=s.torques.reshape(-1),
                 saturated=s.saturated.reshape(-1),
+                at_ns=at,
             )
         end.how = f"simulated walk ended: {'fell (' + run.fell_reason + ')' if run.fell else 'standing'}"
 

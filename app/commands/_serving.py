@@ -17,7 +17,14 @@ from collections.abc import Iterator
 from app.commands.errors import UsageError
 from app.viewer.tokens import NO_TOKEN, NoToken, is_loopback
 
-__all__ = ["add_server_arguments", "port_number", "serving_errors", "warn_beyond_loopback", "warn_no_token"]
+__all__ = [
+    "add_server_arguments",
+    "add_token_arguments",
+    "port_number",
+    "serving_errors",
+    "warn_beyond_loopback",
+    "warn_no_token",
+]
 
 
 def port_number(text: str) -> int:
@@ -52,9 +59,15 @@ def add_server_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         help="also accept the websocket from pages of ORIGIN (http[s]://host[:port]); repeatable",
     )
+    add_token_arguments(parser)
+
+
+def add_token_arguments(parser: argparse.ArgumentParser, *, default: object = None) -> None:
+    """`--token` and `--no-token` (also on the commands whose only server is `--foxglove`'s; on a
+    sub-command `default=argparse.SUPPRESS` keeps what was given before it)."""
     parser.add_argument(
         "--token",
-        default=os.environ.get("ANTLEG_TOKEN"),
+        default=os.environ.get("ANTLEG_TOKEN") if default is None else default,
         help="the URL token (?token=...) every request must carry (or $ANTLEG_TOKEN, which other "
         "users cannot see in the process list); a new one by default",
     )
@@ -63,7 +76,9 @@ def add_server_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_const",
         const=NO_TOKEN,
         dest="token",
-        help="no token on loopback (then any program on this machine can drive a connected board)",
+        default=argparse.SUPPRESS,
+        help="no token on loopback (then any program on this machine can drive a connected board "
+        "or watch the run)",
     )
 
 

@@ -12,7 +12,9 @@ and exit status 2. `play` walks a gait and exports it; it refuses, before anythi
 a gait that fails the check. `--leg FILE` gives every leg that leg file instead of the robot
 file's.
 
-`--log FILE.mcap` (on `play` and the viewer) writes a flight log (`app.flightlog`): `play` logs
+`--foxglove [HOST:]PORT` (on `play`, `sim` and the viewer) streams the same messages live to
+Foxglove, each when it is due. `--log FILE.mcap` (on `play` and the viewer) writes a flight
+log (`app.flightlog`): `play` logs
 the walk's ticks (inputs, feet, body pose) due from the start of the walk and, with boards,
 everything each bridge and board said; the viewer logs every tick of its gait clock, each
 start, stop and refusal of the walk, and everything the boards of its Hardware folder said.
@@ -26,6 +28,7 @@ from typing import Any
 
 from app.commands import _hexboards, _hexsim
 from app.commands._flightlog import add_log_argument, hexapod_info, log_walk, logged_run, open_log
+from app.commands._foxglove import add_foxglove_argument
 from app.commands._output import dumps, tidy
 from app.commands._serving import add_server_arguments, serving_errors, warn_beyond_loopback, warn_no_token
 from app.commands._settings import output_file, parse_sets
@@ -79,6 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _robot_option(parser, default=None)
     add_server_arguments(parser)
     add_log_argument(parser)
+    add_foxglove_argument(parser)
     sub = parser.add_subparsers(dest="action", metavar="ACTION", parser_class=type(parser))
 
     check = sub.add_parser("check", help="walk each gait from standing and print its figures")
@@ -99,6 +103,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _rate_option(play, "ticks per second (default 50; 5..200 with --serial)")
     play.add_argument("--export", type=output_file, metavar="FILE.csv", help="write every tick as CSV")
     add_log_argument(play, default=_SUPPRESS)
+    add_foxglove_argument(play, default=_SUPPRESS, token_options=True)
     _hexboards.add_arguments(play)
     _names_itself(play)
 
@@ -106,6 +111,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _robot_option(sim, default=_SUPPRESS)
     _walk_options(sim, all_gaits=True)
     _hexsim.add_arguments(sim)
+    add_foxglove_argument(sim, default=_SUPPRESS, token_options=True)
     _names_itself(sim)
 
     describe = sub.add_parser("describe", help="the robot: mounts, legs, masses, channels, pose ranges")
@@ -123,8 +129,9 @@ def run(args: argparse.Namespace) -> int:
     """Dispatch to the sub-command (no sub-command: the viewer)."""
     robot = load(args)
     action = getattr(args, "action", None)
-    if action in ("check", "describe") and getattr(args, "log", None):
-        raise UsageError(f"--log records a run: {action} runs none (use it with play or the viewer)")
+    for option in ("log", "foxglove"):
+        if action in ("check", "describe") and getattr(args, option, None):
+            raise UsageError(f"--{option} records a run: {action} runs none (use it with play or the viewer)")
     if action == "check":
         return _check(robot, args)
     if action == "play":

@@ -20,7 +20,8 @@ its hold and relax times; a Maestro or SSC-32 keeps the last pulses. Only Ctrl-C
 once: E-STOP, exit 130.
 
 `--log FILE.mcap` writes the run's flight log (`app.flightlog`): every tick, and with `--serial`
-everything the bridge and the board said. A `.mcap` given as the demo replays a logged run's
+everything the bridge and the board said. `--foxglove [HOST:]PORT` streams the same messages
+live to Foxglove while the run plays. A `.mcap` given as the demo replays a logged run's
 commanded inputs, checked as a CSV is (this leg's calibration, reach).
 """
 
@@ -36,6 +37,7 @@ import numpy as np
 
 from app import demos
 from app.commands._flightlog import add_log_argument, leg_info, logged_run, open_log
+from app.commands._foxglove import add_foxglove_argument
 from app.commands._settings import output_file, parse_sets
 from app.commands.errors import UsageError
 from app.demos.sampling import MAX_SAMPLES
@@ -113,6 +115,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--check", action="store_true", help="check (and export) only; do not play")
     add_log_argument(parser)
+    add_foxglove_argument(parser, token_options=True)
 
 
 def _is_file(name: str) -> bool:
@@ -213,8 +216,8 @@ def run(args: argparse.Namespace) -> int:
     if args.record:
         _record(args.record, leg, traj)
     if args.check:
-        if args.log:
-            raise UsageError("--log records a run, and --check plays none")
+        if args.log or args.foxglove:
+            raise UsageError(f"{'--log' if args.log else '--foxglove'} records a run, and --check plays none")
         return 0
     recorder = open_log(args, leg_info(leg, rate_hz=args.rate))
     with logged_run(recorder) as end:

@@ -2,7 +2,8 @@
 
 `--log FILE.mcap` writes a flight log of what goes to the hardware bridge while the app runs:
 every command the browser sends it (as the run's ticks), every frame, the board's replies and
-the events (connect, arm, E-STOP, FAULT), until the server stops.
+the events (connect, arm, E-STOP, FAULT), until the server stops. `--foxglove [HOST:]PORT`
+streams the same messages live to Foxglove (with the app's token).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 
 from app.commands._flightlog import add_log_argument, leg_info, logged_run, open_log
+from app.commands._foxglove import add_foxglove_argument
 from app.commands._serving import add_server_arguments, serving_errors, warn_beyond_loopback, warn_no_token
 from app.commands.errors import UsageError
 from app.flightlog.recorder import Recorder
@@ -44,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="board protocol for --serial",
     )
     add_log_argument(parser)
+    add_foxglove_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -36,6 +36,7 @@ import dataclasses
 import errno
 import heapq
 import json
+import socket
 import struct
 import sys
 import threading
@@ -75,8 +76,13 @@ ASSET_MAX_BYTES = 64 * 1024 * 1024
 """A model file larger than this is not served."""
 _PACKAGE = "package://antleg/"
 _CLIENT_MESSAGE_MAX = 64 * 1024
-_WRITE_LIMIT = 256 * 1024
+_WRITE_LIMIT = 64 * 1024
 """Bytes the server buffers for a client's socket before its sender waits (and its backlog fills)."""
+_SOCKET_BUFFER = 64 * 1024
+"""The kernel's send buffer per client (else it grows to megabytes on loopback, and a client that
+stopped reading would be weeks of messages behind before anything is dropped)."""
+_CLOSE_S = 1.5
+"""How long a client has to answer the closing handshake at the end of the run."""
 _DUE_SLACK_NS = 2_000_000
 _MAX_REPORTS = 20
 _U32 = Annotated[int, msgspec.Meta(ge=0, le=2**32 - 1)]
@@ -301,7 +307,7 @@ class LiveServer:
             self._closed = True
             # A client that will not close in time: the loop stops anyway.
             with contextlib.suppress(Exception):
-                asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(timeout=5.0)
+                asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(timeout=4 * _CLOSE_S)
             self._stop_loop()
         return self.report()
 
@@ -321,6 +327,7 @@ class LiveServer:
             max_size=_CLIENT_MESSAGE_MAX,
             write_limit=_WRITE_LIMIT,
             server_header=None,
+            close_timeout=_CLOSE_S,
             logger=_QUIET,
         )
 
@@ -328,11 +335,23 @@ class LiveServer:
         if self._due_timer is not None:
             self._due_timer.cancel()
         self._server.close()
-        await self._server.wait_closed()
+        try:
+            await asyncio.wait_for(self._server.wait_closed(), _CLOSE_S)
+        except TimeoutError:  # a client that reads nothing never answers the close
+            for client in list(self._clients):
+                client.ws.transport.abort()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._server.wait_closed(), _CLOSE_S)
+        tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
 
     def _stop_loop(self) -> None:
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._thread.join(timeout=5.0)
+        if not self._thread.is_alive():
+            self._loop.close()
 
     def _admit(self, connection: ServerConnection, request: Request) -> Response | None:
         why = None if self._admit_path is None else self._admit_path(request.path)
@@ -345,6 +364,9 @@ class LiveServer:
         if ws.subprotocol != SUBPROTOCOL:
             await ws.close(1002, f"only {SUBPROTOCOL}")
             return
+        sock = ws.transport.get_extra_info("socket")
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SOCKET_BUFFER)
         client = _Client(ws)
         self._accepted += 1
         capabilities = ["assets"] if self._assets is not None else []

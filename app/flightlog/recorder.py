@@ -149,6 +149,8 @@ class Recorder:
     ) -> None:
         self.robot = robot
         self.has_file = output is not None
+        self.sinks: tuple[MessageSink, ...] = tuple(sinks)
+        """Where every message also goes; the caller ends them after `close`."""
         self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
         self._queue_max = queue_max
         self._flush_s = flush_s
@@ -224,13 +226,14 @@ class Recorder:
         contact_force_n: npt.ArrayLike,
         torque_nm: npt.ArrayLike,
         saturated: npt.ArrayLike,
+        at_ns: int | None = None,
     ) -> None:
         """One physics step: the simulated body, each foot's contact force (feet, 3) N, each
-        servo's torque (servos,) N·m and whether it saturated (servos,)."""
+        servo's torque (servos,) N·m and whether it saturated (servos,); `at_ns` as for `tick`."""
         self._put(
             (
                 "physics",
-                time.monotonic_ns(),
+                time.monotonic_ns() if at_ns is None else at_ns,
                 t_s,
                 body_position_m,
                 body_orientation_xyzw,
