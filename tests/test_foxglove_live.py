@@ -33,6 +33,7 @@ from mcap.reader import make_reader
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
+from app.cli import main
 from app.commands._flightlog import leg_info
 from app.commands._foxglove import foxglove_address
 from app.flightlog.live import LiveServer
@@ -452,3 +453,39 @@ def _client_frame(payload: bytes) -> bytes:
     n = len(payload)
     header = bytes([0x81, 0x80 | n]) if n < 126 else bytes([0x81, 0x80 | 126]) + struct.pack(">H", n)
     return header + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+@pytest.mark.parametrize(
+    ("command", "address", "says"),
+    [
+        (["play", "circle-xz", "--duration", "0.1"], "abc", "want [HOST:]PORT with a port number"),
+        (["play", "circle-xz", "--duration", "0.1"], "99999", "must be 0..65535"),
+        (["play", "circle-xz", "--duration", "0.1"], "::1:8765", "an IPv6 host in brackets"),
+        (["play", "circle-xz", "--duration", "0.1"], ":8765", "want [HOST:]PORT"),
+        (["play", "circle-xz", "--duration", "0.1", "--no-token"], "0.0.0.0:0", "loopback only"),
+        (["play", "circle-xz", "--duration", "0.1", "--token", "short"], "0", "at least 16 characters"),
+        (["hexapod", "play", "--duration", "0.1"], "nope", "want [HOST:]PORT"),
+        (["serve", "--port", "0"], "[::1", "want [HOST:]PORT"),
+    ],
+)
+def test_a_bad_address_is_one_line(
+    command: list[str], address: str, says: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([*command, "--foxglove", address]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "error:" in err and says in err, err
+
+
+def test_a_taken_port_is_one_line_and_nothing_plays(capsys: pytest.CaptureFixture[str]) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["play", "circle-xz", "--duration", "0.1", "--foxglove", str(port)]) == 2
+    captured = capsys.readouterr()
+    assert (
+        captured.err.strip()
+        == f"antleg play: error: --foxglove: port {port} on 127.0.0.1 is in use (another antleg?)"
+    )
+    assert "played" not in captured.out

@@ -3,12 +3,15 @@
 `--log FILE.mcap` writes a flight log of what goes to the hardware bridge while the app runs:
 every command the browser sends it (as the run's ticks), every frame, the board's replies and
 the events (connect, arm, E-STOP, FAULT), until the server stops. `--foxglove [HOST:]PORT`
-streams the same messages live to Foxglove (with the app's token).
+streams the same messages live to Foxglove (with the app's token); then the run's ticks are the
+leg as the app shows it (every pose the browser makes, hardware or not), in the log too, and the
+bridge's commands stay on their own topic.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 
 from app.commands._flightlog import add_log_argument, leg_info, logged_run, open_log
 from app.commands._foxglove import add_foxglove_argument
@@ -18,7 +21,7 @@ from app.flightlog.recorder import Recorder
 from app.hardware import PROTOCOL_NAMES, HardwareError
 from app.kinematics import Leg
 from app.legfile import load_leg
-from app.viewer.controller import POLICIES
+from app.viewer.controller import POLICIES, Pose
 from app.viewer.serve import start
 
 USES_LEG = True
@@ -53,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     """Build the app and serve until Ctrl-C."""
     spec = load_leg(args.leg)
     leg = Leg(spec)
-    recorder = open_log(args, leg_info(leg, rate_hz=50.0), ticks_from_commands=True)
+    live = getattr(args, "foxglove", None) is not None
+    recorder = open_log(args, leg_info(leg, rate_hz=50.0), ticks_from_commands=not live)
     with logged_run(recorder) as end:
         code = _serve(args, spec.name, leg, recorder)
         end.how = "the server stopped"
@@ -77,9 +81,21 @@ def _serve(args: argparse.Namespace, name: str, leg: Leg, recorder: Recorder | N
             )
         except HardwareError as exc:
             raise UsageError(f"--serial: {exc}") from None
+    if recorder is not None and not recorder.ticks_from_commands:
+        app.controller.subscribe(pose_logger(recorder), replay=True)
     # Warned once the server runs: a host that cannot be bound is one line, not a warning and an error.
     warn_beyond_loopback("antleg serve", args.host, "this leg (and its hardware)")
     warn_no_token("antleg serve", args.token, "a connected board")
     print(f"antleg: serving {name} at {app.server.url()}  (Ctrl-C to stop)", flush=True)
     app.wait()
     return 0
+
+
+def pose_logger(recorder: Recorder) -> Callable[[Pose], None]:
+    """A listener of the app's controller that makes each pose it publishes a tick."""
+    start_ns = recorder.now_ns()
+
+    def log(pose: Pose) -> None:
+        recorder.tick(t_s=(recorder.now_ns() - start_ns) / 1e9, inputs_rad=[pose.inputs], foot_m=[pose.foot])
+
+    return log

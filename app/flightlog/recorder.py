@@ -149,6 +149,7 @@ class Recorder:
     ) -> None:
         self.robot = robot
         self.has_file = output is not None
+        self.ticks_from_commands = ticks_from_commands
         self.sinks: tuple[MessageSink, ...] = tuple(sinks)
         """Where every message also goes; the caller ends them after `close`."""
         self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
