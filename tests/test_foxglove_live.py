@@ -38,6 +38,9 @@ from app.commands._flightlog import leg_info
 from app.commands._foxglove import foxglove_address
 from app.flightlog.live import LiveServer
 from app.flightlog.recorder import Recorder
+from app.flightlog.schemas import SCHEMAS, Topics
+from app.hexapod.robot import Robot
+from app.hexapod.robotfile import load_robot
 from app.kinematics import Leg
 from app.model import resolve_urdf
 
@@ -489,3 +492,69 @@ def test_a_taken_port_is_one_line_and_nothing_plays(capsys: pytest.CaptureFixtur
         == f"antleg play: error: --foxglove: port {port} on 127.0.0.1 is in use (another antleg?)"
     )
     assert "played" not in captured.out
+
+
+_SCHEMA_OF = {
+    "/antleg/tick": "antleg_msgs/msg/Tick",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/physics": "antleg_msgs/msg/Physics",
+    "/rosout": "rcl_interfaces/msg/Log",
+    "/robot_description": "std_msgs/msg/String",
+    "/tf": "tf2_msgs/msg/TFMessage",
+}
+_BOARD_SCHEMA = {
+    "telemetry": "Telemetry",
+    "command": "Command",
+    "clamp": "Clamp",
+    "pulses": "Pulses",
+    "ack": "Ack",
+}
+
+
+def layout_topics(layout: dict) -> dict[str, set[str]]:
+    """Every topic a layout's panels read → the fields they read of it."""
+    out: dict[str, set[str]] = {}
+    for config in layout["configById"].values():
+        for path in config.get("paths", []):
+            topic, _, rest = path["value"].partition(".")
+            out.setdefault(topic, set()).add(re.split(r"[\[.]", rest)[0])
+        for key in ("topicToRender", "topic"):
+            if key in config:
+                out.setdefault(config[key], set())
+        for layer in config.get("layers", {}).values():
+            if "topic" in layer:
+                out.setdefault(layer["topic"], set())
+    return out
+
+
+def panels_of(tree: object) -> set[str]:
+    return {tree} if isinstance(tree, str) else panels_of(tree["first"]) | panels_of(tree["second"])  # type: ignore[index]
+
+
+@pytest.mark.parametrize("name", ["leg", "hexapod"])
+def test_the_layouts_read_topics_and_fields_the_stream_has(name: str) -> None:
+    layout = json.loads((Path(__file__).parents[1] / "docs" / f"foxglove-{name}.json").read_text())
+    assert panels_of(layout["layout"]) == set(layout["configById"])
+    kinds = {panel.split("!")[0] for panel in layout["configById"]}
+    assert {"3D", "Plot", "Log", "StateTransitions"} <= kinds
+    robot = Robot(load_robot(None))
+    boards = {
+        Topics.board(n, "x").rsplit("/", 1)[0] for n in (robot.names if name == "hexapod" else ("leg",))
+    }
+    for topic, fields in layout_topics(layout).items():
+        if topic.startswith("/boards/"):
+            board, what = topic.rsplit("/", 1)
+            assert board in boards, topic
+            schema = f"antleg_msgs/msg/{_BOARD_SCHEMA[what]}"
+        else:
+            schema = _SCHEMA_OF[topic]
+        own = SCHEMAS[schema].split("=" * 80)[0].splitlines()
+        for f in fields:
+            assert any(line.split()[-1] == f for line in own if line.strip()), (topic, f)
+
+
+def test_the_leg_layout_reads_what_a_run_sends(watched: Run) -> None:
+    layout = json.loads((Path(__file__).parents[1] / "docs" / "foxglove-leg.json").read_text())
+    advertised = {c["topic"] for c in watched.clients["first"].channels.values()}
+    # A clamp only appears when one happens; everything else a leg's layout reads was streamed.
+    assert set(layout_topics(layout)) - {"/boards/leg/clamp"} <= advertised
