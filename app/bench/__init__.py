@@ -31,6 +31,7 @@ SECTIONS = (
     "hexview",
     "physics",
     "logging",
+    "live",
 )
 """Section names in report order; each is `app.bench.<name>`."""
 

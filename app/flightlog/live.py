@@ -83,6 +83,9 @@ _SOCKET_BUFFER = 64 * 1024
 stopped reading would be weeks of messages behind before anything is dropped)."""
 _CLOSE_S = 1.5
 """How long a client has to answer the closing handshake at the end of the run."""
+_BATCH = 64
+"""Frames written to a client's socket in one call at most."""
+_POLL_S = 0.005
 _DUE_SLACK_NS = 2_000_000
 _MAX_REPORTS = 20
 _U32 = Annotated[int, msgspec.Meta(ge=0, le=2**32 - 1)]
@@ -283,19 +286,24 @@ class LiveServer:
             name = "std_msgs/msg/String"
             data = compile_encoder(name, schemas[name])({"data": self._description})
             self.message(Topics.ROBOT_DESCRIPTION, name, now_ns(), data)
+            self.flush()
 
     def message(self, topic: str, schema: str, log_time_ns: int, data: bytes) -> None:
         """One encoded message; returns at once (the loop sends it)."""
         if self._closed:
             return
         self._inbox.append((topic, schema, log_time_ns, data))
-        if not self._wake_pending:
+
+    def flush(self) -> None:
+        """Wake the loop for what `message` queued (once per batch the writer hands over)."""
+        if self._inbox and not self._wake_pending:
             self._wake_pending = True
             with contextlib.suppress(RuntimeError):  # the loop has stopped (the run is ending)
                 self._loop.call_soon_threadsafe(self._drain)
 
     def end(self, *, timeout_s: float = 600.0) -> LiveReport:
         """Send what is still due (messages stamped ahead), then stop serving."""
+        self.flush()
         deadline = time.monotonic() + timeout_s
         while (self._inbox or self._due) and time.monotonic() < deadline and self._thread.is_alive():
             time.sleep(0.02)
@@ -394,15 +402,22 @@ class LiveServer:
 
     async def _send_loop(self, client: _Client) -> None:
         ws = client.ws
+        transport = ws.transport
         try:
             while True:
                 await client.wake.wait()
                 client.wake.clear()
                 while client.control or client.data:
-                    frame = client.control.popleft() if client.control else client.data.popleft()
-                    await ws.send(frame)
-                    self._sent += isinstance(frame, bytes) and frame[0] == 1
-        except websockets.exceptions.ConnectionClosed:
+                    frames: list[str | bytes] = []
+                    while (client.control or client.data) and len(frames) < _BATCH:
+                        frames.append(client.control.popleft() if client.control else client.data.popleft())
+                    self._sent += _write_batch(ws, frames)
+                    # The socket is full (a slow client): wait, and let its backlog drop the oldest.
+                    while transport.get_write_buffer_size() > _WRITE_LIMIT and not transport.is_closing():
+                        await asyncio.sleep(_POLL_S)
+                    if transport.is_closing():
+                        return
+        except (websockets.exceptions.ConnectionClosed, websockets.exceptions.InvalidState):
             pass
 
     async def _on_client_message(self, client: _Client, raw: str | bytes) -> None:
@@ -525,6 +540,25 @@ class LiveServer:
             return
         self._reported.add(text)
         self._report(f"antleg: foxglove: {text}")
+
+
+def _write_batch(ws: ServerConnection, frames: list[str | bytes]) -> int:
+    """Frame `frames` with websockets' Sans-I/O protocol and write them in one call (one system
+    call for a tick's messages, not one each: the sends were most of the stream's CPU time).
+    Returns how many were message data."""
+    protocol = ws.protocol
+    data = 0
+    for frame in frames:
+        if isinstance(frame, str):
+            protocol.send_text(frame.encode())
+        else:
+            protocol.send_binary(frame)
+            data += frame[0] == 1
+    chunks = protocol.data_to_send()
+    ws.transport.write(b"".join(chunks))
+    if chunks and not chunks[-1] and ws.transport.can_write_eof():  # the protocol ended the stream
+        ws.transport.write_eof()
+    return data
 
 
 class _Quiet:

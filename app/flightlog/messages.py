@@ -50,6 +50,9 @@ class MessageSink(Protocol):
     def message(self, topic: str, schema: str, log_time_ns: int, data: bytes) -> None:
         """One message, CDR-encoded, stamped on the run's clock (wall-anchored ns)."""
 
+    def flush(self) -> None:
+        """The writer has handed over everything it had (a good moment to send a batch)."""
+
 
 def quaternion_xyzw(rotation: npt.ArrayLike) -> tuple[float, float, float, float]:
     """The unit quaternion (x, y, z, w) of a rotation matrix.
@@ -141,6 +144,11 @@ class RunWriter:
         """Close the chunk in progress and write it (a crash keeps everything before)."""
         if self._writer is not None:
             self._writer.flush()
+
+    def hand_off(self) -> None:
+        """Tell every sink that the messages so far are all there is for now."""
+        for sink in self._sinks:
+            sink.flush()
 
     def stamp_now(self) -> int:
         """Now on the run's clock, as messages are stamped (wall-anchored ns)."""

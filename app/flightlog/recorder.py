@@ -330,6 +330,7 @@ class Recorder:
                     self._last_flush = time.monotonic()
             except OSError as exc:
                 self._error = exc.strerror or str(exc)
+            writer.hand_off()  # the sinks send what this round encoded, as one batch
             if stopping and not queue:
                 return
             time.sleep(_POLL_S)
