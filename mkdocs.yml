@@ -27,5 +27,6 @@ nav:
   - Hexapod: hexapod.md
   - Physics: physics.md
   - Flight logs: logging.md
+  - Live in Foxglove: foxglove.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md
