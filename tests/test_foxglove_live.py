@@ -558,3 +558,35 @@ def test_the_leg_layout_reads_what_a_run_sends(watched: Run) -> None:
     advertised = {c["topic"] for c in watched.clients["first"].channels.values()}
     # A clamp only appears when one happens; everything else a leg's layout reads was streamed.
     assert set(layout_topics(layout)) - {"/boards/leg/clamp"} <= advertised
+
+
+def test_serve_streams_the_apps_pose_from_the_start() -> None:
+    """`antleg serve --foxglove`: no board, nothing dragged, and Foxglove still has the leg."""
+    proc = subprocess.Popen(
+        [ANTLEG, "serve", "--port", "0", "--no-token", "--foxglove", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        url = next(line.split()[1] for line in proc.stdout if line.startswith("foxglove: ws://"))
+        client = Client()
+
+        async def look() -> None:
+            until = asyncio.Event()
+            task = asyncio.ensure_future(watch(url, client, until=until))
+            deadline = time.monotonic() + TIMEOUT
+            while not {"/joint_states", "/robot_description"} <= set(client.messages):
+                assert time.monotonic() < deadline, client.messages.keys()
+                await asyncio.sleep(0.02)
+            until.set()
+            await task
+
+        asyncio.run(look())
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=TIMEOUT)
+    ((_, joints),) = client.decoded("/joint_states")
+    home = Leg().joint_positions(np.zeros(4))
+    assert list(joints.name) == list(home) and len(joints.position) == len(home)

@@ -348,7 +348,9 @@ def _serve(robot: Robot, args: argparse.Namespace) -> int:
                 board_observers=None if recorder is None else [recorder.board(n) for n in robot.names],
             )
         if recorder is not None:
-            app.controller.subscribe(frame_logger(recorder), replay=False)
+            # A live stream starts with the robot as it stands (a log only with what happens).
+            live = getattr(args, "foxglove", None) is not None
+            app.controller.subscribe(frame_logger(recorder), replay=live)
         warn_beyond_loopback("antleg hexapod", args.host, "this robot (and its hardware)")
         warn_no_token("antleg hexapod", args.token, "its connected boards")
         print(f"antleg hexapod: serving {robot.name} at {app.server.url()}  (Ctrl-C to stop)", flush=True)

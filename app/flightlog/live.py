@@ -59,6 +59,7 @@ from app.flightlog.schemas import SCHEMAS, Topics
 __all__ = [
     "BACKLOG",
     "CONTROL_MAX",
+    "MAX_CLIENTS",
     "SUBPROTOCOL",
     "Assets",
     "LiveError",
@@ -70,6 +71,8 @@ __all__ = [
 SUBPROTOCOL = "foxglove.websocket.v1"
 BACKLOG = 256
 """Messages waiting for one client at most (about 0.7 s of a leg's run at 50 Hz); older ones drop."""
+MAX_CLIENTS = 16
+"""Clients at once; more are refused (503): each costs the stream a copy of every message."""
 CONTROL_MAX = 256
 """Control messages (advertise, asset replies, status) waiting for one client: more disconnects it."""
 ASSET_MAX_BYTES = 64 * 1024 * 1024
@@ -366,6 +369,9 @@ class LiveServer:
         if why is not None:
             self._tell(f"refused a connection: {why}")
             return connection.respond(403, f"antleg: refused: {why}\n")
+        if len(self._clients) >= MAX_CLIENTS:
+            self._tell(f"refused a connection: {MAX_CLIENTS} clients are connected already")
+            return connection.respond(503, f"antleg: {MAX_CLIENTS} clients at most\n")
         return None
 
     async def _handle(self, ws: ServerConnection) -> None:
