@@ -36,7 +36,7 @@ from mcap_ros2.decoder import DecoderFactory
 from app.cli import main
 from app.commands._flightlog import leg_info
 from app.commands._foxglove import foxglove_address
-from app.flightlog.live import LiveServer
+from app.flightlog.live import MAX_CLIENTS, LiveServer
 from app.flightlog.recorder import Recorder
 from app.flightlog.schemas import SCHEMAS, Topics
 from app.hexapod.robot import Robot
@@ -590,3 +590,33 @@ def test_serve_streams_the_apps_pose_from_the_start() -> None:
     ((_, joints),) = client.decoded("/joint_states")
     home = Leg().joint_positions(np.zeros(4))
     assert list(joints.name) == list(home) and len(joints.position) == len(home)
+
+
+def test_a_client_past_the_limit_is_refused_and_the_others_stay() -> None:
+    live = LiveServer(host="127.0.0.1", port=0, admit=None)
+
+    async def crowd() -> tuple[list[str], str]:
+        connections = [
+            await websockets.asyncio.client.connect(live.address, subprotocols=[SUBPROTOCOL])
+            for _ in range(MAX_CLIENTS)
+        ]
+        for ws in connections:
+            assert json.loads(await ws.recv())["op"] == "serverInfo"
+        try:
+            async with websockets.asyncio.client.connect(live.address, subprotocols=[SUBPROTOCOL]):
+                extra = "admitted"
+        except websockets.exceptions.InvalidStatus as exc:
+            extra = f"status {exc.response.status_code}"
+        still = []
+        for ws in connections:
+            await ws.ping()
+            still.append(ws.state.name)
+            await ws.close()
+        return still, extra
+
+    try:
+        still, extra = asyncio.run(crowd())
+    finally:
+        live.close()
+    assert extra == "status 503"
+    assert still == ["OPEN"] * MAX_CLIENTS
