@@ -14,22 +14,27 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
+from typing import TypeVar
 
-from app.commands._flightlog import add_log_argument, hexapod_info, logged_run, open_log
+from app.commands._flightlog import RunEnd, add_log_argument, hexapod_info, logged_run, open_log
 from app.commands._foxglove import records_run
 from app.commands._output import dumps, tidy
 from app.commands.errors import UsageError
 from app.flightlog.messages import quaternion_xyzw
+from app.flightlog.recorder import Recorder
 from app.hexapod.robot import Robot
 from app.hexapod.settings import Walk
 from app.physics.export import write_sim_csv
 from app.physics.mjcf import ModelOptions
 from app.physics.sim import SimulationDiverged
 from app.physics.sweep import SWEEP_STEPS, SweepResult, body_mass_limit, torque_limit, with_body_mass
-from app.physics.walk import MAX_CYCLES, Figures, Run, check_size, figures
+from app.physics.walk import MAX_CYCLES, TICK_RATE_HZ, Figures, Run, check_size, figures
 from app.textfile import shown
 
 __all__ = ["DT_RANGE_S", "add_arguments", "run"]
+
+T = TypeVar("T")
 
 DT_RANGE_S = (1e-5, 0.002)
 """The physics timesteps `--dt` takes (s)."""
@@ -89,20 +94,15 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
         raise UsageError("--export, --record, --log and --foxglove take one gait: add --gait")
     if records_run(args) and args.sweep:
         raise UsageError("--log and --foxglove record one simulated walk, not a sweep")
-    try:
-        if args.sweep:
-            return _sweep(robot, args, walks, opt)
-        results = {name: _figures(robot, args, w, opt) for name, w in walks.items()}
-        if args.export or args.record:
-            (fig,) = results.values()
-            _outputs(robot, args, fig)
-        if records_run(args):
-            (fig,) = results.values()
-            _log(robot, args, fig.run)
-    except SimulationDiverged as exc:
-        raise UsageError(str(exc)) from None
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    if args.sweep:
+        return _simulated(lambda: _sweep(robot, args, walks, opt))
+    # A live stream is there before the walk is computed: a taken port is one line at once, and
+    # Foxglove can connect while MuJoCo works (the walk streams at its pace once computed).
+    early = (
+        open_log(args, hexapod_info(robot, rate_hz=TICK_RATE_HZ)) if getattr(args, "foxglove", None) else None
+    )
+    with logged_run(early) as end:
+        results = _simulated(lambda: _walks(robot, args, walks, opt, recorder=early, end=end))
     out = {
         "robot": robot.name,
         "total_mass_g": robot.total_mass_kg * 1e3,
@@ -154,29 +154,68 @@ def _outputs(robot: Robot, args: argparse.Namespace, fig: Figures) -> None:
             raise UsageError(f"--record {shown(args.record)}: {exc.strerror or exc}") from None
 
 
-def _log(robot: Robot, args: argparse.Namespace, run: Run) -> None:
+def _walks(
+    robot: Robot,
+    args: argparse.Namespace,
+    walks: dict[str, Walk],
+    opt: ModelOptions,
+    *,
+    recorder: Recorder | None,
+    end: RunEnd,
+) -> dict[str, Figures]:
+    """Each walk's figures; with one walk its exports and its log (or stream)."""
+    results = {name: _figures(robot, args, w, opt) for name, w in walks.items()}
+    if args.export or args.record:
+        (fig,) = results.values()
+        _outputs(robot, args, fig)
+    if records_run(args):
+        (fig,) = results.values()
+        _log(robot, args, fig.run, recorder=recorder, end=end)
+    return results
+
+
+def _simulated(compute: Callable[[], T]) -> T:
+    """`compute()`, with a simulation that diverges or a bad value one line."""
+    try:
+        return compute()
+    except SimulationDiverged as exc:
+        raise UsageError(str(exc)) from None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _log(robot: Robot, args: argparse.Namespace, run: Run, *, recorder: Recorder | None, end: RunEnd) -> None:
     """The simulated walk as a flight log: each tick's commands and the simulated body, feet,
-    contact forces, servo torques and saturation, stamped at their simulated time from now."""
+    contact forces, servo torques and saturation, stamped at their simulated time from now
+    (`recorder`: one already open, ended by the caller; None: opened and ended here)."""
+    if recorder is not None:
+        _log_into(recorder, run, end)
+        return
     rate_hz = 1.0 / (run.samples[1].t - run.samples[0].t) if len(run.samples) > 1 else 50.0
     recorder = open_log(args, hexapod_info(robot, rate_hz=rate_hz))
-    with logged_run(recorder) as end:
+    with logged_run(recorder) as own_end:
         assert recorder is not None
-        start = recorder.now_ns()
-        for s in run.samples:
-            at = start + round((s.t - run.samples[0].t) * 1e9)
-            recorder.tick(
-                t_s=s.t, inputs_rad=s.inputs, foot_m=s.commanded_feet, pose=s.commanded.values(), at_ns=at
-            )
-            recorder.physics(
-                t_s=s.t,
-                body_position_m=(s.pose.x, s.pose.y, s.pose.z),
-                body_orientation_xyzw=quaternion_xyzw(s.pose.matrix()[:3, :3]),
-                contact_force_n=s.forces,
-                torque_nm=s.torques.reshape(-1),
-                saturated=s.saturated.reshape(-1),
-                at_ns=at,
-            )
-        end.how = f"simulated walk ended: {'fell (' + run.fell_reason + ')' if run.fell else 'standing'}"
+        _log_into(recorder, run, own_end)
+
+
+def _log_into(recorder: Recorder, run: Run, end: RunEnd) -> None:
+    """Each sample as a tick and a physics step, due at its simulated time from now."""
+    start = recorder.now_ns()
+    for s in run.samples:
+        at = start + round((s.t - run.samples[0].t) * 1e9)
+        recorder.tick(
+            t_s=s.t, inputs_rad=s.inputs, foot_m=s.commanded_feet, pose=s.commanded.values(), at_ns=at
+        )
+        recorder.physics(
+            t_s=s.t,
+            body_position_m=(s.pose.x, s.pose.y, s.pose.z),
+            body_orientation_xyzw=quaternion_xyzw(s.pose.matrix()[:3, :3]),
+            contact_force_n=s.forces,
+            torque_nm=s.torques.reshape(-1),
+            saturated=s.saturated.reshape(-1),
+            at_ns=at,
+        )
+    end.how = f"simulated walk ended: {'fell (' + run.fell_reason + ')' if run.fell else 'standing'}"
 
 
 def _sweep(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk], opt: ModelOptions) -> int:
