@@ -308,8 +308,12 @@ class LiveServer:
         """Send what is still due (messages stamped ahead), then stop serving."""
         self.flush()
         deadline = time.monotonic() + timeout_s
-        while (self._inbox or self._due) and time.monotonic() < deadline and self._thread.is_alive():
-            time.sleep(0.02)
+        try:
+            while (self._inbox or self._due) and time.monotonic() < deadline and self._thread.is_alive():
+                time.sleep(0.02)
+        except KeyboardInterrupt:  # Ctrl-C while the rest of a walk streams: stop it now
+            self.close()
+            raise
         return self.close()
 
     def close(self) -> LiveReport:
