@@ -237,13 +237,14 @@ def test_the_live_messages_are_the_logs_byte_for_byte(watched: Run) -> None:
     first = watched.clients["first"]
     for topic in ("/joint_states", TELEMETRY, "/antleg/tick", "/tf", "/boards/leg/command"):
         live = first.messages.get(topic, [])
-        logged = {(t, data) for t, data, _ in watched.log[topic]}
+        logged = [(t, data) for t, data, _ in watched.log[topic]]
         assert len(live) >= 30, (topic, len(live))
         # Every message the client got is one the log holds, at the same stamp, with the same bytes.
-        assert set(live) <= logged, topic
-        # Subscribed from the start: the client got all of the log's, from its first message on.
-        t0 = live[0][0]
-        assert sorted(live) == sorted((t, d) for t, d in logged if t >= t0), topic
+        assert set(live) <= set(logged), topic
+        # Subscribed from the start: from its first message on (the newest when it subscribed),
+        # the client got every message the log holds, in the log's order.
+        start = max(i for i, m in enumerate(logged) if m == live[0])
+        assert live == logged[start:], topic
 
 
 def test_joint_states_and_telemetry_decode_to_the_logs_values(watched: Run) -> None:

@@ -311,10 +311,25 @@ class LiveServer:
         try:
             while (self._inbox or self._due) and time.monotonic() < deadline and self._thread.is_alive():
                 time.sleep(0.02)
+            # What clients still have queued goes out too (a client that reads nothing: not for long).
+            deadline = min(deadline, time.monotonic() + 2 * _CLOSE_S)
+            while self._backlogged() and time.monotonic() < deadline:
+                time.sleep(0.02)
         except KeyboardInterrupt:  # Ctrl-C while the rest of a walk streams: stop it now
             self.close()
             raise
         return self.close()
+
+    def _backlogged(self) -> bool:
+        """A client has messages queued or unsent in its socket's buffer (asked on the loop)."""
+
+        async def ask() -> bool:
+            return any(c.data or c.control or c.ws.transport.get_write_buffer_size() for c in self._clients)
+
+        try:
+            return asyncio.run_coroutine_threadsafe(ask(), self._loop).result(timeout=1.0)
+        except Exception:  # the loop has stopped: nothing more can be sent
+            return False
 
     def close(self) -> LiveReport:
         """Stop serving now (idempotent): every client is disconnected."""
