@@ -8,17 +8,20 @@ so it says what one core gives whatever else the machine runs; 1 or more keeps r
 firmware sleeps (WFI) between interrupts and the emulator jumps to the next event, so how many
 instructions run per emulated second is a figure too.
 
-Last, the board as a host sees it: the emulated board behind its pty, paced to real time, while
-one busy process per core keeps every core loaded; its TELEM rate in wall-clock time must stay
-within PROTOCOL.md's 20-50 Hz.
+Last, the board as a host sees it: the emulated board behind its pty, paced to real time, with
+two CPU-bound processes beside it and a host in this process streaming SET_TARGETS at 50 Hz: it
+must keep real time (0.95 or more) and its TELEM at 45 Hz or more in wall-clock time.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import itertools
 import multiprocessing
 import os
 import random
+import statistics
 import time
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
@@ -80,9 +83,9 @@ def _spin(stop: float) -> None:
 
 
 @contextlib.contextmanager
-def _cores_busy(seconds: float) -> Iterator[None]:
-    """One process spinning per core, for `seconds` (or until the block ends)."""
-    n, stop = os.cpu_count() or 2, time.time() + seconds
+def _busy(n: int, seconds: float) -> Iterator[None]:
+    """`n` processes spinning, for `seconds` (or until the block ends)."""
+    stop = time.time() + seconds
     procs = [multiprocessing.get_context("spawn").Process(target=_spin, args=(stop,)) for _ in range(n)]
     for p in procs:
         p.start()
@@ -94,24 +97,59 @@ def _cores_busy(seconds: float) -> Iterator[None]:
             p.join(timeout=5)
 
 
-def _telem_hz_loaded(seconds: float) -> float:
-    """TELEM frames per wall-clock second from the paced emulated board while both cores spin."""
+@dataclasses.dataclass(frozen=True)
+class _Paced:
+    """The paced board under load, as its host saw it."""
+
+    realtime: float
+    """Emulated s per wall-clock s (1 keeps real time)."""
+    telem_hz: float
+    """TELEM frames per wall-clock s (the firmware's 50 Hz and one after each SET_TARGETS)."""
+    max_gap_ms: float
+    """The longest wall-clock gap between two TELEM frames."""
+    lag_frames: float
+    """SET_TARGETS sent but not yet acknowledged in TELEM, the median over the run."""
+
+
+def _paced_loaded(seconds: float) -> _Paced:
+    """The emulated board paced to real time beside two CPU-bound processes, its host (this
+    process, as the bridge is) streaming SET_TARGETS at 50 Hz and reading TELEM."""
     from app.boards.emulator.board import EmulatedBoard, build_elf  # late: unicorn is optional
 
-    with EmulatedBoard(build_elf()) as board, serial.Serial(board.path, timeout=0.05) as port:
+    with EmulatedBoard(build_elf()) as board, serial.Serial(board.path, timeout=0.005) as port:
         decoder = native.FrameDecoder()
-        with _cores_busy(seconds + 2.0):
+        port.write(native.encode_frame(native.MsgType.ARM, 1, ARM))
+        with _busy(2, seconds + 2.0):
             time.sleep(0.5)  # let the spinners start
             port.reset_input_buffer()
-            count, t0 = 0, time.monotonic()
-            while time.monotonic() - t0 < seconds:
-                frames = decoder.feed(port.read(4096))
-                count += sum(1 for f in frames if f.type == native.MsgType.TELEM)
-            return count / (time.monotonic() - t0)
+            emu0, t0 = board.time_s(), time.monotonic()
+            seq, next_send, acked = 1, t0, 0
+            telem_at: list[float] = []
+            lags: list[int] = []
+            while (now := time.monotonic()) - t0 < seconds:
+                if now >= next_send:
+                    seq += 1
+                    body = native.targets_body((6000 + seq % 400,) * 4)
+                    port.write(native.encode_frame(native.MsgType.SET_TARGETS, seq, body))
+                    next_send += 0.02
+                for f in decoder.feed(port.read(4096)):
+                    if f.type == native.MsgType.TELEM:
+                        telem_at.append(time.monotonic())
+                        acked = native.Telemetry.decode(f.body).acked_seq
+                        lags.append(seq - acked)
+            wall = time.monotonic() - t0
+            emulated = board.time_s() - emu0
+    gaps = [b - a for a, b in itertools.pairwise(telem_at)] or [wall]
+    return _Paced(
+        realtime=emulated / wall,
+        telem_hz=len(telem_at) / wall,
+        max_gap_ms=1e3 * max(gaps),
+        lag_frames=float(statistics.median(lags)) if lags else float("inf"),
+    )
 
 
 def run(leg: Leg, *, quick: bool) -> list[Figure]:
-    """Emulated speed under three loads and the TELEM rate under load (~15 s quick, ~40 s full)."""
+    """Emulated speed under three loads and the paced board under load (~15 s quick, ~40 s full)."""
     try:
         import unicorn  # noqa: F401  (late: the probe of an optional dependency)
     except ImportError:
@@ -121,23 +159,23 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
     idle, idle_ips = _speed(seconds, "idle")
     targets, _ = _speed(seconds, "targets")
     stream, _ = _speed(seconds / 2, "bytes")
-    telem_hz = _telem_hz_loaded(3.0 if quick else 10.0)
+    paced = _paced_loaded(3.0 if quick else 10.0)
     return [
         Figure(
             "emu_idle_speed",
             "emulated s per CPU s (one core), firmware idle (its 50 Hz TELEM)",
             idle,
             "x",
-            ">= 5",
-            idle >= 5.0,
+            ">= 8",
+            idle >= 8.0,
         ),
         Figure(
             "emu_targets_speed",
             "emulated s per CPU s (one core), SET_TARGETS at 50 Hz",
             targets,
             "x",
-            ">= 2",
-            targets >= 2.0,
+            ">= 4",
+            targets >= 4.0,
         ),
         Figure("emu_stream_speed", "emulated s per CPU s, 115200-baud byte stream", stream, "x"),
         Figure(
@@ -147,11 +185,31 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
             "M",
         ),
         Figure(
-            "emu_telem_hz_cores_busy",
-            "TELEM per wall-clock s from the paced emulated board, both cores busy",
-            telem_hz,
+            "emu_paced_realtime_loaded",
+            "paced board, two busy processes, 50 Hz host: emulated s per wall-clock s",
+            paced.realtime,
+            "x",
+            ">= 0.95",
+            paced.realtime >= 0.95,
+        ),
+        Figure(
+            "emu_telem_hz_loaded",
+            "paced board under that load: TELEM per wall-clock s (50 Hz and one per SET_TARGETS)",
+            paced.telem_hz,
             "Hz",
-            ">= 20",
-            telem_hz >= 20.0,
+            ">= 45",
+            paced.telem_hz >= 45.0,
+        ),
+        Figure(
+            "emu_telem_max_gap_ms_loaded",
+            "paced board under that load: the longest wall-clock gap between two TELEM",
+            paced.max_gap_ms,
+            "ms",
+        ),
+        Figure(
+            "emu_ack_lag_frames_loaded",
+            "paced board under that load: SET_TARGETS not yet acknowledged in TELEM (median)",
+            paced.lag_frames,
+            "frames",
         ),
     ]

@@ -50,6 +50,9 @@ from unicorn import (
     UcError,
 )
 from unicorn import arm_const as arm
+from unicorn.unicorn_py3.unicorn import MMIO_READ_CFUNC as _MMIO_READ
+from unicorn.unicorn_py3.unicorn import MMIO_WRITE_CFUNC as _MMIO_WRITE
+from unicorn.unicorn_py3.unicorn import uclib as _uclib
 
 __all__ = [
     "CPI",
@@ -90,6 +93,7 @@ _EXCP_EXCEPTION_EXIT = 8
 _EXCP_NAMES = {1: "undefined instruction", 2: "SVC", 3: "prefetch abort", 4: "data abort", 7: "BKPT"}
 _THREAD_PRIORITY = 256
 _WFI = 0xBF30
+_CPSIE_I = 0xB662
 
 SCS = 0xE000E000
 SYST_CSR, SYST_RVR, SYST_CVR, SYST_CALIB = 0xE000E010, 0xE000E014, 0xE000E018, 0xE000E01C
@@ -261,6 +265,8 @@ class CortexM0:
         self._on_reset_request = on_reset_request
         self._regions: list[tuple[int, int, bytes]] = []
         self._registers: dict[int, Registers] = {}
+        self._mmio_callbacks: list[tuple[object, object]] = []
+        self._hook_error: BaseException | None = None
         self.irq_lines: dict[int, Callable[[], bool]] = {}
         """Level-sensitive interrupt lines by IRQ number (the peripherals' request outputs)."""
         self.time_s = 0.0
@@ -276,6 +282,7 @@ class CortexM0:
         """The core executed WFI and waits for an exception."""
         self._slice = AWAKE_SLICE
         self._wfi_at: dict[int, bool] = {}
+        self._cpsie_at: dict[int, bool] = {}
         self._priorities: dict[int, int] = {}
         self.vector_base = 0
         self._trap: str | None = None
@@ -285,9 +292,11 @@ class CortexM0:
         sp, pc, lr, xpsr, primask = (
             getattr(arm, f"UC_ARM_REG_{r}") for r in ("SP", "PC", "LR", "XPSR", "PRIMASK")
         )
-        self._entry_regs = RegisterBatch(self.uc, [*_FRAME_REGS, sp, xpsr])
-        self._entry_writes = RegisterBatch(self.uc, [sp, lr])
-        self._return_reads = RegisterBatch(self.uc, [sp, pc])
+        self._entry_regs = RegisterBatch(self.uc, [*_FRAME_REGS, sp, xpsr, primask])
+        self._entry_writes = RegisterBatch(self.uc, [sp, lr, primask])
+        self._return_reads = RegisterBatch(self.uc, [sp, pc, primask])
+        self._chain_writes = RegisterBatch(self.uc, [lr, pc])
+        self._frame_buf = ctypes.create_string_buffer(_FRAME.size)
         self._return_writes = RegisterBatch(self.uc, [*_FRAME_REGS, sp, arm.UC_ARM_REG_APSR_NZCV, pc])
         self._pc_reg = RegisterBatch(self.uc, [pc])
         self._primask_reg = RegisterBatch(self.uc, [primask])
@@ -325,10 +334,40 @@ class CortexM0:
         """
         regs = Registers(base, size, reset or {}, words=words, clocked=clocked)
         regs.on_bad = self._bad_access
-        self.uc.mmio_map(base, size, regs.mmio_read, None, regs.mmio_write, None)
+        self._mmio_map(regs)
         for page in range(base >> 10, (base + size) >> 10):
             self._registers[page] = regs
         return regs
+
+    def _mmio_map(self, regs: Registers) -> None:
+        """Serve a register window to unicorn with callbacks of our own.
+
+        The binding's `mmio_map` wraps each callback in two Python layers (an exception guard
+        and an adapter), a third of what a register access costs; here an exception is caught
+        once, kept, and raised after the slice (`step`), as the binding does.
+        """
+        uc = self.uc
+
+        def read(handle: object, offset: int, size: int, data: object) -> int:
+            try:
+                return regs.mmio_read(uc, offset, size, None)
+            except BaseException as exc:
+                self._hook_error = self._hook_error or exc
+                uc.emu_stop()
+                return 0
+
+        def write(handle: object, offset: int, size: int, value: int, data: object) -> None:
+            try:
+                regs.mmio_write(uc, offset, size, value, None)
+            except BaseException as exc:
+                self._hook_error = self._hook_error or exc
+                uc.emu_stop()
+
+        callbacks = (_MMIO_READ(read), _MMIO_WRITE(write))
+        self._mmio_callbacks.append(callbacks)  # kept alive as long as the engine
+        status = _uclib.uc_mmio_map(uc._uch, regs.base, regs.size, callbacks[0], 0, callbacks[1], 0)
+        if status:
+            raise UcError(status)
 
     def _bad_access(self, address: int, what: str) -> None:
         """An access to a register offset nobody models: stop the slice, then a HardFault."""
@@ -422,16 +461,20 @@ class CortexM0:
         Asleep (after WFI) or locked up, no instruction runs: time goes straight to that end.
         """
         self._hclk = hclk = self._hclk_hz()  # clock changes take effect at the next slice
-        end = min(limit_s, self.time_s + MAX_SLICE_S)
-        if self._tick_next_s is not None:
-            end = min(end, self._tick_next_s)
-        if self.sleeping and self._wakes():
-            self.sleeping, self._slice = False, AWAKE_SLICE
-        if self.locked_up or self.sleeping:
-            self.time_s = max(self.time_s, end)
-            self._systick_advance()
+        end = limit_s if limit_s < self.time_s + MAX_SLICE_S else self.time_s + MAX_SLICE_S
+        tick = self._tick_next_s
+        if tick is not None and tick < end:
+            end = tick
+        if self.locked_up:
+            self._sleep_until(end)
             return
-        waiting = self._take_pending()
+        best = self._best_pending()
+        if self.sleeping:
+            if best is None or best[0] >= self._current_priority():
+                self._sleep_until(end)
+                return
+            self.sleeping, self._slice = False, AWAKE_SLICE
+        waiting = best is not None and self._take(best)
         n = max(1, min(int((end - self.time_s) * hclk / self.cpi), self._slice))
         if waiting:
             n = min(n, MASKED_SLICE)
@@ -441,6 +484,9 @@ class CortexM0:
             self.uc.emu_start(self._pc | 1, 0, 0, n)
         except UcError as exc:
             self._trap = self._trap or f"{exc}"
+        if self._hook_error is not None:
+            error, self._hook_error = self._hook_error, None
+            raise error
         self._pc = self._pc_reg.read()[0]
         if self._trap is not None:
             self._fault(f"{self._trap} at pc {self._pc:#010x}")
@@ -451,6 +497,24 @@ class CortexM0:
         self.instructions += n
         self.time_s += n * self.cpi / hclk
         self._systick_advance()
+
+    def _cpsie_next(self) -> bool:
+        """Step over a `cpsie i` at the PC here without a slice of its own (the caller clears
+        PRIMASK): an exception waits behind PRIMASK (the firmware's sleep loop wakes with it
+        set), and is taken right after it. False (nothing done) for any other instruction."""
+        known = self._cpsie_at.get(self._pc)
+        if known is None:
+            try:
+                known = int.from_bytes(self.uc.mem_read(self._pc, 2), "little") == _CPSIE_I
+            except UcError:
+                known = False
+            self._cpsie_at[self._pc] = known
+        if not known:
+            return False
+        self._pc += 2  # the next slice starts there (or the exception's frame returns there)
+        self.instructions += 1
+        self.time_s += self.cpi / self._hclk
+        return True
 
     def _after_wfi(self) -> bool:
         """The slice stopped right after a WFI (unicorn returns there); flash does not change,
@@ -464,13 +528,18 @@ class CortexM0:
             self._wfi_at[self._pc] = known
         return known
 
-    def _wakes(self) -> bool:
-        """A pending exception would preempt were PRIMASK clear: WFI returns."""
-        best = self._best_pending()
-        if best is None:
-            return False
-        current = min((self._priority(e) for e in self.active), default=_THREAD_PRIORITY)
-        return best[0] < current
+    def _sleep_until(self, end: float) -> None:
+        """No instruction runs (asleep or locked up): time goes straight to `end`."""
+        if end > self.time_s:
+            self.time_s = end
+        self._systick_advance()
+
+    def _current_priority(self) -> int:
+        """The priority the core runs at: the most urgent active exception's, or Thread mode's."""
+        active = self.active
+        if not active:
+            return _THREAD_PRIORITY
+        return min(self._priority(e) for e in active)
 
     def pend(self, exception: int) -> None:
         """Make a system exception pending (SysTick, PendSV, HardFault...)."""
@@ -522,9 +591,14 @@ class CortexM0:
             for n, level in self.irq_lines.items():
                 if enabled >> n & 1 and level():
                     lines |= 1 << n
-        lines &= enabled
+            lines &= enabled
+        elif not self._pending:
+            return None
         if not lines and not self._pending:
             return None
+        if not self.active and not lines and len(self._pending) == 1:  # the usual case: one SysTick
+            (only,) = self._pending
+            return self._priority(only), only
         candidates = [*self._pending]
         while lines:
             low = lines & -lines  # one set bit at a time, lowest first
@@ -541,30 +615,37 @@ class CortexM0:
         is taken at that handler's return (the return hook calls this again), so need not be.
         """
         best = self._best_pending()
-        if best is None:
-            return False
-        if self._primask_reg.read()[0] & 1 and best[1] != EXC_HARDFAULT:
-            return True
-        current = min((self._priority(e) for e in self.active), default=_THREAD_PRIORITY)
-        if best[0] < current:
-            self._enter(best[1])
+        return best is not None and self._take(best)
+
+    def _take(self, best: tuple[int, int]) -> bool:
+        """`_take_pending` for the (priority, exception) `_best_pending` found."""
+        state = self._entry_regs.read()  # the frame, SP, xPSR and PRIMASK in one call
+        if state[-1] & 1 and best[1] != EXC_HARDFAULT:
+            if not self._cpsie_next():
+                return True
+            state[-1] = 0  # `cpsie i` ran: the exception is taken right after it
+            if best[0] >= self._current_priority():
+                self._primask_reg.write((0,))
+                return False
+        if best[0] < self._current_priority():
+            self._enter(best[1], state)
         return False
 
-    def _enter(self, exc: int) -> None:
+    def _enter(self, exc: int, state: list[int] | None = None) -> None:
         uc = self.uc
-        *regs, sp, xpsr = self._entry_regs.read()
+        *regs, sp, xpsr, primask = self._entry_regs.read() if state is None else state
         xpsr = xpsr & 0xF0000000 | 1 << 24 | (self.active[-1] if self.active else 0)
         if sp & 4:
             sp -= 4
             xpsr |= 1 << 9
         sp -= _FRAME.size
         try:
-            uc.mem_write(sp, _FRAME.pack(*(v & 0xFFFFFFFF for v in regs), self._pc, xpsr))
+            uc.mem_write(sp, _FRAME.pack(*regs, self._pc, xpsr))
         except UcError:  # no RAM where SP points: the core cannot stack and locks up
             self.lock_up(f"lockup: exception {exc} cannot push its frame at sp {sp:#010x}")
             return
         lr = EXC_RETURN_HANDLER if self.active else EXC_RETURN_THREAD
-        self._entry_writes.write((sp, lr))
+        self._entry_writes.write((sp, lr, primask))
         self._pending.discard(exc)
         if exc >= IRQ0:
             self._nvic_pending &= ~(1 << (exc - IRQ0))
@@ -591,7 +672,7 @@ class CortexM0:
             self._trap = f"CPU exception {intno} ({_EXCP_NAMES.get(intno, 'other')})"
             uc.emu_stop()
             return
-        sp, address = self._return_reads.read()
+        sp, address, primask = self._return_reads.read()
         exc_return = address | 1
         expected = EXC_RETURN_HANDLER if len(self.active) > 1 else EXC_RETURN_THREAD
         if not self.active or exc_return != expected:
@@ -599,15 +680,38 @@ class CortexM0:
             self.locked_up = True
             uc.emu_stop()
             return
-        *regs, pc, xpsr = _FRAME.unpack(uc.mem_read(sp, _FRAME.size))
-        sp += _FRAME.size + (4 if xpsr & 1 << 9 else 0)
-        self.active.pop()
         self.time_s += ENTRY_CYCLES / self._hclk
+        returning = self.active.pop()
+        best = self._best_pending()
+        if best is not None and best[0] < self._current_priority() and not primask & 1:
+            # Tail-chaining: the frame stays on the stack, the next handler starts at once with
+            # the same EXC_RETURN (ARMv6-M skips the unstacking and stacking in between).
+            self.time_s -= ENTRY_CYCLES / self._hclk / 2  # the chain costs less than both
+            self._chain(best[1], exc_return)
+            return
+        status = _uclib.uc_mem_read(uc._uch, sp, self._frame_buf, _FRAME.size)
+        if status:
+            self.active.append(returning)
+            self._trap = f"exception return cannot read its frame at sp {sp:#010x}"
+            uc.emu_stop()
+            return
+        *regs, pc, xpsr = _FRAME.unpack(self._frame_buf.raw)
+        sp += _FRAME.size + (4 if xpsr & 1 << 9 else 0)
         self._return_writes.write((*regs, sp, xpsr & 0xF0000000, (pc & ~1) | 1))
         self._pc = pc & ~1
-        self._take_pending()  # tail-chain: writes LR and SP again and moves `_pc` to a vector
-        if self._pc != pc & ~1:
-            self._pc_reg.write((self._pc | 1,))
+
+    def _chain(self, exc: int, exc_return: int) -> None:
+        """Enter `exc` straight from the handler that just returned (its frame stays)."""
+        self._pending.discard(exc)
+        if exc >= IRQ0:
+            self._nvic_pending &= ~(1 << (exc - IRQ0))
+        self.active.append(exc)
+        self.exceptions_taken += 1
+        vector = self._vector(exc)
+        self._pc = vector & ~1
+        self._chain_writes.write((exc_return, vector | 1))
+        if not vector & 1:
+            self._fault(f"vector {exc} ({vector:#010x}) is not a Thumb address")
 
     # ------------------------------------------------------------------ SysTick
     def _systick_period_s(self, csr: int | None = None) -> float:

@@ -166,7 +166,11 @@ class Usart:
         self.regs.on_write(base + _TDR, base + _TDR + 4, self._tdr_write)
         self.regs.on_read(base + _RDR, base + _RDR + 4, self._rdr_read)
         self.regs.on_write(base + _ICR, base + _ICR + 4, self._icr_write)
+        for offset in (_CR1, _CR2, _BRR, _PRESC_R):
+            self.regs.on_write(base + offset, base + offset + 4, lambda a, s, v: self.changed())
         chip.core.irq_lines[USART1_IRQ] = self.irq
+        self._w = self.regs._w  # the registers as words, for the paths run at every slice
+        self._rcc_w = chip.rcc._w
         self.tx: collections.deque[tuple[float, int]] = collections.deque()
         """(emulated time its last bit has gone, byte as the host reads it), not yet collected."""
         self.tx_dropped = 0
@@ -184,8 +188,7 @@ class Usart:
         self.reset()
 
     def reset(self) -> None:
-        self._byte_key: tuple[int, int, int, float] | None = None
-        self._byte_s = 1.0
+        self._line_cache: tuple[float, bool, bool, bool] | None = None
         self._rx_next_s: float | None = None
         self._tdr: int | None = None
         self._shift_end_s: float | None = None
@@ -211,11 +214,27 @@ class Usart:
 
     def byte_s(self) -> float:
         """One frame on the wire at the chip's rate (1 s while the rate is not set)."""
-        key = (self.reg(_BRR), self.reg(_CR1) & _OVER8, self.reg(_PRESC_R), self.chip.usart_clock_hz())
-        if key != self._byte_key:
+        return self._line()[0]
+
+    def _line(self) -> tuple[float, bool, bool, bool]:
+        """(byte time, frames match the host's line, TX pin is USART1_TX, RX pin is USART1_RX),
+        worked out again only after a write to the USART's, the RCC's or a GPIO port's
+        configuration (`changed`)."""
+        line = self._line_cache
+        if line is None:
             baud = self.baud()
-            self._byte_key, self._byte_s = key, (10.0 / baud if baud else 1.0)
-        return self._byte_s
+            chip = self.chip
+            line = self._line_cache = (
+                10.0 / baud if baud else 1.0,
+                self.matches_line(),
+                chip.pin_is("B", _TX_PIN, _USART1_AF),
+                chip.pin_is("B", _RX_PIN, _USART1_AF),
+            )
+        return line
+
+    def changed(self) -> None:
+        """The configuration the line depends on was written."""
+        self._line_cache = None
 
     def matches_line(self) -> bool:
         """Rate within tolerance and 8N1: the host reads what the chip sends, and vice versa."""
@@ -226,7 +245,9 @@ class Usart:
         return baud > 0 and abs(baud / self.line_baud - 1) <= BAUD_TOLERANCE
 
     def enabled(self, bits: int) -> bool:
-        return self.chip.clocked(_RCC_APBENR2, _USART1EN) and self.reg(_CR1) & (_UE | bits) == _UE | bits
+        return bool(self._rcc_w[_RCC_APBENR2 >> 2] & _USART1EN) and self._w[_CR1 >> 2] & (_UE | bits) == (
+            _UE | bits
+        )
 
     def _isr(self) -> int:
         cr1, isr = self.reg(_CR1), self.reg(_ISR) & ~(_TEACK | _REACK | _TXE | _TC)
@@ -237,14 +258,15 @@ class Usart:
         return isr
 
     def irq(self) -> bool:
-        cr1 = self.reg(_CR1)
-        if not cr1 & (_RXNEIE | _TXEIE | _TCIE) or not self.chip.clocked(_RCC_APBENR2, _USART1EN):
+        w = self._w
+        cr1 = w[_CR1 >> 2]
+        if not cr1 & (_RXNEIE | _TXEIE | _TCIE) or not self._rcc_w[_RCC_APBENR2 >> 2] & _USART1EN:
             return False
-        if cr1 & _RXNEIE and self.reg(_ISR) & (_RXNE | _ORE):
+        if cr1 & _RXNEIE and w[_ISR >> 2] & (_RXNE | _ORE):
             return True
-        if cr1 & _TXEIE and self._tdr is None:
-            return True
-        return bool(cr1 & _TCIE and self._tdr is None and self._shift_end_s is None)
+        if self._tdr is not None:
+            return False
+        return bool(cr1 & _TXEIE or (cr1 & _TCIE and self._shift_end_s is None))
 
     def _isr_read(self, address: int, size: int) -> None:
         self._set(_ISR, self._isr())
@@ -263,10 +285,11 @@ class Usart:
         if self._tdr is None or self._shift_end_s is not None:
             return
         byte, self._tdr = self._tdr, None
-        self._shift_end_s = now + self.byte_s()
-        if not self.chip.pin_is("B", _TX_PIN, _USART1_AF):
+        byte_s, matches, tx_pin, _ = self._line()
+        self._shift_end_s = now + byte_s
+        if not tx_pin:
             return  # the TX pin is not USART1_TX: nothing reaches the wire
-        self.tx.append((self._shift_end_s, byte if self.matches_line() else garble(byte)))
+        self.tx.append((self._shift_end_s, byte if matches else garble(byte)))
 
     def _rdr_read(self, address: int, size: int) -> None:
         self._set(_ISR, self.reg(_ISR) & ~_RXNE)
@@ -284,7 +307,8 @@ class Usart:
     def deliver(self, byte: int) -> None:
         """One byte has come in on RX (now)."""
         self.last_rx_s = self.chip.core.time_s
-        if not self.enabled(_RE) or not self.chip.pin_is("B", _RX_PIN, _USART1_AF):
+        _, matches, _, rx_pin = self._line()
+        if not self.enabled(_RE) or not rx_pin:
             self.rx_dropped += 1
             return
         isr = self.reg(_ISR)
@@ -292,7 +316,7 @@ class Usart:
             self.overruns += 1
             self._set(_ISR, isr | _ORE)
             return
-        if not self.matches_line():
+        if not matches:
             byte, isr = garble(byte), isr | _FE
         self._set(_RDR, byte)
         self._set(_ISR, isr | _RXNE)
@@ -309,6 +333,8 @@ class Usart:
         return min(t, self._shift_end_s) if self._shift_end_s is not None else t
 
     def after_slice(self) -> None:
+        if self._shift_end_s is None and not self.rx_queue:
+            return
         now = self.chip.core.time_s
         while self._shift_end_s is not None and now >= self._shift_end_s:
             end, self._shift_end_s = self._shift_end_s, None
@@ -410,6 +436,8 @@ class Timer:
 
     def after_slice(self) -> None:
         """Take the update event that has fallen due (slices end at it)."""
+        if self.next_update_s is None or self.chip.core.time_s < self.next_update_s:
+            return  # (a counter stopped since is found out at the update it would have taken)
         if not self.running():
             self.next_update_s = None
             return
@@ -714,8 +742,10 @@ class Stm32c011:
 
     # ------------------------------------------------------------------ the pins
     def pins_changed(self) -> None:
-        """Something that shapes PA0..PA3 was written: sample them at the end of the slice."""
+        """Something that shapes the pins was written: sample PA0..PA3 at the end of the slice,
+        and work the USART's line out again."""
         self._pins_dirty = True
+        self.usart1.changed()
 
     def pins(self) -> PinSample:
         """PA0..PA3 now: high time per 20 ms frame, and whether anything drives them."""
@@ -772,11 +802,9 @@ class Stm32c011:
         """The next moment the chip needs the core stopped: a byte in or out, a timer update,
         the watchdog's expiry. A sleeping core jumps straight there."""
         t = self.usart1.next_event_s()
-        for timer in (self.tim1, self.tim3):
-            if timer.next_update_s is not None:
-                t = min(t, timer.next_update_s)
-        if self.iwdg.deadline_s is not None:
-            t = min(t, self.iwdg.deadline_s)
+        for u in (self.tim1.next_update_s, self.tim3.next_update_s, self.iwdg.deadline_s):
+            if u is not None and u < t:
+                t = u
         return t
 
     def step(self, limit_s: float) -> None:
