@@ -455,8 +455,9 @@ class CortexM0:
         self.vector_base = self.boot_base
 
     # ------------------------------------------------------------------ running
-    def step(self, limit_s: float) -> None:
-        """Run one slice, ending no later than emulated time `limit_s` (or the next SysTick).
+    def step(self, limit_s: float, *, run_s: float = MAX_SLICE_S) -> None:
+        """Run one slice, ending no later than emulated time `limit_s` (or the next SysTick),
+        and running instructions for `run_s` at most.
 
         Asleep (after WFI) or locked up, no instruction runs: time goes straight to that end.
         """
@@ -474,6 +475,8 @@ class CortexM0:
                 self._sleep_until(end)
                 return
             self.sleeping, self._slice = False, AWAKE_SLICE
+        if self.time_s + run_s < end:
+            end = self.time_s + run_s
         waiting = best is not None and self._take(best)
         n = max(1, min(int((end - self.time_s) * hclk / self.cpi), self._slice))
         if waiting:

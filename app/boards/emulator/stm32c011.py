@@ -34,7 +34,7 @@ import collections
 import dataclasses
 from collections.abc import Callable
 
-from app.boards.emulator.cortexm import CPI, CortexM0, Registers
+from app.boards.emulator.cortexm import CPI, MAX_SLICE_S, CortexM0, Registers
 from app.boards.emulator.elf import Segment
 from app.hardware import HardwareError
 
@@ -812,12 +812,22 @@ class Stm32c011:
         core = self.core
         if self._check_flash:
             self._check_wait_states()
-        end = min(limit_s, self.next_event_s())
-        if not core.sleeping and self.usart1.enabled(_TE):
+        for _ in range(3):
             # A byte the code starts sending in this slice is an event not known before it: a
             # slice of at most a byte time keeps TXE from staying low longer than the chip's.
-            end = min(end, core.time_s + self.usart1.byte_s())
-        core.step(end)
+            usart = self.usart1
+            run_s = usart.byte_s() if usart.enabled(_TE) else MAX_SLICE_S
+            core.step(min(limit_s, self.next_event_s()), run_s=run_s)
+            self._events()
+            # Asleep, the slice was a jump to the next event, which may wake the core: that
+            # slice, and the one it wakes the core for, are taken here rather than in calls of
+            # their own (most wake-ups go this way).
+            if not core.sleeping or core.time_s >= limit_s or core.locked_up:
+                break
+
+    def _events(self) -> None:
+        """What falls due at the end of a slice: bytes, timer updates, resets, the pins."""
+        core = self.core
         self.usart1.after_slice()
         self.tim1.after_slice()
         self.tim3.after_slice()
