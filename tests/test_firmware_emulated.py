@@ -26,8 +26,8 @@ import serial
 
 from app.boards.emulator.board import ELF, EmulatedBoard, build_elf
 from app.boards.emulator.cortexm import EXC_SYSTICK, IRQ0
-from app.boards.emulator.elf import load_segments
-from app.boards.emulator.stm32c011 import RESET_FLAGS, SRAM_BASE, USART1_IRQ, Stm32c011
+from app.boards.emulator.elf import Segment, load_segments
+from app.boards.emulator.stm32c011 import GPIOB_BASE, RESET_FLAGS, SRAM_BASE, USART1_IRQ, Stm32c011
 from app.cli import main
 from app.hardware import HardwareError, native
 from app.hardware.bridge import Bridge
@@ -451,3 +451,115 @@ def test_stalled_board_answers_only_after_resume(board: EmulatedBoard, host: Hos
     board.resume()
     assert host.telem(quiet).acked_seq == quiet  # read at last
     assert host.telem(host.send(MsgType.PING)).acked_seq == quiet + 1
+
+
+# ---------------------------------------------------------------------------------- what silicon enforces
+def _probe(code: bytes, data: bytes = b"") -> Stm32c011:
+    """A chip whose flash holds a vector table, `code` (Thumb, from 0x08000100) and, 16 bytes
+    after it, `data`: a probe program a few instructions long."""
+    vectors = struct.pack("<2I", SRAM_BASE + 0x1800, 0x08000101).ljust(0x100, b"\0")
+    return Stm32c011([Segment(0x08000000, vectors + code.ljust(16, b"\0") + data)], variant="f4")
+
+
+_LDR_R0_DATA = bytes([0x03, 0x48])  # ldr r0, [pc, #12]: the word 16 bytes after the code's start
+_SPIN = bytes([0xFE, 0xE7])  # b .
+
+
+@pytest.mark.parametrize(
+    ("what", "op", "address"),
+    [("4-byte load", bytes([0x01, 0x68]), 0x20000001), ("2-byte store", bytes([0x01, 0x80]), 0x20000103)],
+)
+def test_an_unaligned_access_is_a_hardfault_naming_the_address(what: str, op: bytes, address: int) -> None:
+    """ARMv6-M has no unaligned access: `ldr r1, [r0]` / `strh r1, [r0]` at an odd address fault."""
+    chip = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", address))
+    chip.run(0.001)
+    assert chip.core.faults, f"the unaligned {what} went through"
+    assert f"unaligned {what} at {address:#010x}" in chip.core.faults[0]
+    aligned = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", address & ~3))
+    aligned.run(0.001)
+    assert aligned.core.faults == []
+
+
+def test_flash_ignores_plain_stores_and_reads_erased_past_the_image() -> None:
+    """`str r1, [r0]` into flash: the word keeps its 0xFF (erased), the store is counted."""
+    target = 0x08000200  # past the probe's image
+    chip = _probe(_LDR_R0_DATA + bytes([0x01, 0x60]) + _SPIN, struct.pack("<I", target))
+    chip.run(0.001)
+    assert chip.core.faults == [] and chip.core.ignored_store_count >= 1
+    assert bytes(chip.core.uc.mem_read(target, 4)) == b"\xff" * 4
+    assert bytes(chip.core.uc.mem_read(0x08000000 + 16 * 1024 - 4, 4)) == b"\xff" * 4  # the end of flash
+
+
+def test_power_on_sram_is_random_and_reproducible() -> None:
+    """SRAM powers up holding whatever it holds: the seed says what, and a seed gives the same bytes."""
+    segments = load_segments(build_elf())
+
+    def sram(seed: int) -> bytes:
+        return bytes(Stm32c011(segments, variant="f4", seed=seed).core.uc.mem_read(SRAM_BASE, 6 * 1024))
+
+    first = sram(1)
+    assert first == sram(1) and first != sram(2)
+    assert first.count(0) < len(first) // 64  # not zeros: about 1 byte in 256 is
+    chip = Stm32c011(segments, variant="f4", seed=1)
+    chip.run(0.05)  # the firmware's startup zeroes .bss: it boots and speaks
+    assert chip.core.faults == [] and native.FrameDecoder().feed(chip.usart1.take_tx())
+
+
+def _unplugged(*, pull: str, seed: int = 0) -> tuple[Telemetry, int]:
+    """The product firmware with the cable out for 200 ms, PB7's pull as given: the next TELEM
+    (its crc_errors) and the bytes the line made up."""
+    chip = Stm32c011(load_segments(build_elf()), variant="f4", seed=seed)
+    chip.run(0.05)
+    if pull != "up":
+        gpiob = chip.gpio[GPIOB_BASE]
+        pupdr = gpiob.word(GPIOB_BASE + 0x0C) & ~(3 << 14)
+        gpiob.set_word(GPIOB_BASE + 0x0C, pupdr | {"none": 0, "down": 2}[pull] << 14)
+    assert chip.pull("B", 7) == pull
+    chip.usart1.set_connected(False)
+    chip.run(0.2)
+    chip.usart1.set_connected(True)
+    chip.usart1.take_tx()  # sent to nobody
+    chip.run(0.05)
+    telems = [Telemetry.decode(f.body) for f in native.FrameDecoder().feed(chip.usart1.take_tx())]
+    return telems[-1], chip.usart1.rx_made_up
+
+
+def test_an_unplugged_cable_floats_rx_into_noise_unless_it_is_pulled_up() -> None:
+    """The firmware pulls PB7 up: with the cable out the line idles. Without the pull it floats
+    and picks up noise (seeded: the same seed, the same noise); pulled down it is a break."""
+    quiet, made_up = _unplugged(pull="up")
+    assert quiet.crc_errors == 0 and made_up == 0
+    noisy, made_up = _unplugged(pull="none")
+    assert noisy.crc_errors > 0 and made_up > 50  # about one spurious byte a millisecond
+    assert _unplugged(pull="none") == (noisy, made_up)
+    assert _unplugged(pull="none", seed=5) != (noisy, made_up)
+    low, made_up = _unplugged(pull="down")
+    assert low.crc_errors > 0 and made_up > 1000  # a break: 0x00 and a framing error, every byte time
+
+
+def test_an_overrun_while_armed_is_cleared_counted_and_survived(board: EmulatedBoard, host: Host) -> None:
+    """The link holds the host's frames back and lets them go at once: USART1 overruns. The
+    firmware clears ORE (else its interrupt never stops), counts the loss in TELEM's crc_errors,
+    keeps its pins where they were and answers the next SET_TARGETS."""
+    assert host.ack(host.send(MsgType.ARM, ARM)) == AckStatus.OK
+    first = host.send(MsgType.SET_TARGETS, native.targets_body((6000, 5000, 7000, 8000)))
+    assert host.telem(first).crc_errors == 0
+    board.wait_pins(lambda s: s.pulses_us == (1500.0, 1250.0, 1750.0, 2000.0), TIMEOUT)
+    board.hold()
+    burst = 4 * len(native.encode_frame(MsgType.SET_TARGETS, 0, native.targets_body((7200,) * 4)))
+    for _ in range(4):
+        host.send(MsgType.SET_TARGETS, native.targets_body((7200,) * 4))
+    deadline = time.monotonic() + TIMEOUT
+    while len(board._held or b"") < burst and time.monotonic() < deadline:
+        time.sleep(0.01)
+    t0 = board.time_s()
+    assert board.release() == burst
+    while board.time_s() < t0 + 0.03:  # emulated: the burst is in, the interrupt has run
+        time.sleep(0.005)
+    assert board.stats().rx_overruns > 0
+    assert board.pins().pulses_us == (1500.0, 1250.0, 1750.0, 2000.0)  # the burst applied nothing
+    after = host.telem(host.send(MsgType.SET_TARGETS, native.targets_body((6400, 5200, 6800, 7600))))
+    assert after.crc_errors > 0  # the bytes lost count (the TELEM of receipt: applied next frame)
+    board.wait_pins(lambda s: s.pulses_us == (1600.0, 1300.0, 1700.0, 1900.0), TIMEOUT)
+    stats = board.stats()
+    assert stats.faults == () and stats.resets == {}

@@ -107,7 +107,12 @@ MUTANTS = (
     ),
     Mutant("counter not enabled", "stm32c011/tim1_pwm.c", "TIM_CR1_ARPE | TIM_CR1_CEN;", "TIM_CR1_ARPE;"),
     Mutant("SysTick for 12 MHz", "stm32c011/systick.c", "CLOCK_HZ / 1000u - 1u;", "12000000u / 1000u - 1u;"),
-    Mutant("HSI48 left divided by 4", "stm32c011/clock.c", "    RCC_CR &= ~RCC_CR_HSIDIV_MASK;\n", ""),
+    Mutant(
+        "HSI48 left divided by 4",
+        "stm32c011/clock.c",
+        "    RCC_CR = (RCC_CR & ~RCC_CR_HSIDIV_MASK) | (HSIDIV << 11);\n",
+        "",
+    ),
     Mutant("USART1 interrupt not enabled", "stm32c011/usart1.c", "    NVIC_ISER = 1u << USART1_IRQN;\n", ""),
     Mutant(
         "PB6 on AF1",
@@ -130,6 +135,107 @@ MUTANTS = (
         "#define TIM_CCER_CC1E (1u << 2)",
     ),
 )
+"""The mistakes the emulator has caught since it modelled the chip's outputs and keys."""
+
+STRICT_MUTANTS = (
+    # TIM1: the channel's direction, update events, the counting mode.
+    Mutant(
+        "CH1 configured as an input (CC1S = 01)",
+        "stm32c011/tim1_pwm.c",
+        "TIM1_CCMR1 = TIM_CCMR_PWM1_PRELOAD(0u) | TIM_CCMR_PWM1_PRELOAD(8u);",
+        "TIM1_CCMR1 = TIM_CCMR_PWM1_PRELOAD(0u) | TIM_CCMR_PWM1_PRELOAD(8u) | 1u;",
+    ),
+    Mutant(
+        "update events disabled (UDIS)",
+        "stm32c011/tim1_pwm.c",
+        "TIM_CR1_ARPE | TIM_CR1_CEN;",
+        "TIM_CR1_ARPE | TIM_CR1_CEN | (1u << 1);",
+    ),
+    Mutant(
+        "centre-aligned counting (CMS = 01)",
+        "stm32c011/tim1_pwm.c",
+        "TIM_CR1_ARPE | TIM_CR1_CEN;",
+        "TIM_CR1_ARPE | TIM_CR1_CEN | (1u << 5);",
+    ),
+    Mutant(
+        "down-counting (DIR)",
+        "stm32c011/tim1_pwm.c",
+        "TIM_CR1_ARPE | TIM_CR1_CEN;",
+        "TIM_CR1_ARPE | TIM_CR1_CEN | (1u << 4);",
+    ),
+    # USART: the configuration order.
+    Mutant(
+        "BRR written after UE",
+        "stm32c011/usart1.c",
+        "    USART1_BRR = (CLOCK_HZ + BAUD / 2u) / BAUD;",
+        "    USART1_CR1 = USART_CR1_UE;\n    USART1_BRR = (CLOCK_HZ + BAUD / 2u) / BAUD;",
+    ),
+    # Flash: the wait state set a few instructions after the clock went up.
+    Mutant(
+        "HCLK raised before the flash wait state",
+        "stm32c011/clock.c",
+        "    FLASH_ACR = (FLASH_ACR & ~FLASH_ACR_LATENCY_MASK) | LATENCY;\n",
+        "    RCC_CR = (RCC_CR & ~RCC_CR_HSIDIV_MASK) | (HSIDIV << 11);\n"
+        "    FLASH_ACR = (FLASH_ACR & ~FLASH_ACR_LATENCY_MASK) | LATENCY;\n",
+    ),
+    # GPIO line levels: an open-drain output, an RX line left floating.
+    Mutant(
+        "PA0..PA3 open drain (OTYPER)",
+        "stm32c011/tim1_pwm.c",
+        "    GPIO_AFRL(GPIOA_BASE) = afrl;\n",
+        "    GPIO_AFRL(GPIOA_BASE) = afrl;\n    REG32(GPIOA_BASE + 0x04u) |= 0xFu;\n",
+    ),
+    Mutant(
+        "RX without its pull-up",
+        "stm32c011/usart1.c",
+        "    GPIO_PUPDR(GPIOB_BASE) = (GPIO_PUPDR(GPIOB_BASE) & ~(3u << 14)) | (GPIO_PULL_UP << 14);\n",
+        "",
+    ),
+    # Power-on memory: SRAM holds garbage, flash takes no plain store.
+    Mutant(
+        ".bss not zeroed",
+        "stm32c011/startup.c",
+        "    for (uint32_t *dst = &_sbss; dst < &_ebss;) {\n        *dst++ = 0;\n    }\n",
+        "",
+    ),
+    Mutant(
+        ".bss placed in flash",
+        "stm32c011/sections.ld",
+        "        _ebss = .;\n    } > RAM",
+        "        _ebss = .;\n    } > FLASH",
+    ),
+    # USART overrun: the flag must be cleared and the loss counted.
+    Mutant(
+        "overrun flag not cleared (ORECF)",
+        "stm32c011/usart1.c",
+        "        USART1_ICR = USART_ICR_ERRORS;\n",
+        "        USART1_ICR = USART_ICR_ERRORS & ~USART_ISR_ORE;\n",
+    ),
+    Mutant("overrun not counted", "stm32c011/usart1.c", "        line_errors++;\n", ""),
+    # ARMv6-M: no unaligned access.
+    Mutant(
+        "a field read by an unaligned halfword load",
+        "core/le.h",
+        "    return (uint16_t)(p[0] | ((uint16_t)p[1] << 8));",
+        "    return *(const uint16_t *)(const void *)p;",
+    ),
+    # IWDG: the window, the update busy flags.
+    Mutant(
+        "IWDG window below the refresh point",
+        "stm32c011/iwdg.c",
+        "    IWDG_RLR = 99u; /* 100 counts: a main loop stuck for ~100 ms resets the board */\n",
+        "    IWDG_RLR = 99u;\n    REG32(IWDG_BASE + 0x10u) = 50u;\n",
+    ),
+    Mutant(
+        "IWDG prescaler rewritten while PVU is set",
+        "stm32c011/iwdg.c",
+        "    IWDG_PR = 3u;   /* LSI / 32: 1 kHz */\n",
+        "    IWDG_PR = 0u;\n    IWDG_PR = 3u;\n",
+    ),
+)
+"""Mistakes only the register, line and memory rules of RM0490 and ARMv6-M catch (each passed the
+conversation on the emulator before it modelled them)."""
+ALL_MUTANTS = MUTANTS + STRICT_MUTANTS
 
 
 # ---------------------------------------------------------------------------------- building
@@ -177,7 +283,7 @@ def mutant_elves() -> dict[str, Path]:
         pytest.fail("arm-none-eabi-gcc missing: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
     CACHE.mkdir(parents=True, exist_ok=True)
     with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        return dict(zip((m.name for m in MUTANTS), pool.map(_build, MUTANTS), strict=True))
+        return dict(zip((m.name for m in ALL_MUTANTS), pool.map(_build, ALL_MUTANTS), strict=True))
 
 
 # ---------------------------------------------------------------------------------- the conversation
@@ -217,6 +323,15 @@ def _conversation(elf: Path) -> str | None:
         return f"pins before ARM: {chip.pins()}"
     if host.decoder.errors or not 9 <= len(telems) <= 11:
         return f"{len(telems)} TELEMs in 200 ms, {host.decoder.errors} bad frames"
+    # The cable out for 100 ms: RX is undriven, and only PB7's pull-up keeps noise off the line.
+    chip.usart1.set_connected(False)
+    chip.run(0.1)
+    chip.usart1.set_connected(True)
+    host.decoder.feed(chip.usart1.take_tx())  # what it sent meanwhile went nowhere
+    host.decoder = native.FrameDecoder()
+    after = [Telemetry.decode(f.body) for f in host.run(0.05) if f.type == MsgType.TELEM]
+    if not after or after[-1].crc_errors or chip.resets:
+        return f"after 100 ms unplugged: {after[-1:]}, resets {dict(chip.resets)}"
     info = [f for f in host.run(0.02, host.frame(MsgType.GET_INFO)) if f.type == MsgType.INFO]
     if not info or not native.Info.decode(info[0].body).firmware.startswith("antleg-firmware "):
         return "no INFO"
@@ -235,6 +350,19 @@ def _conversation(elf: Path) -> str | None:
     if chip.core.faults or chip.resets or chip.usart1.tx_overwritten:
         lost = chip.usart1.tx_overwritten
         return f"faults {chip.core.faults[:1]}, resets {dict(chip.resets)}, {lost} bytes lost"
+    # Overrun while armed: 32 bytes let go at once. The firmware clears ORE, counts the loss,
+    # keeps its pins and keeps answering (the bytes are frame delimiters, so only ORE counts).
+    chip.usart1.burst(bytes(32))
+    host.run(0.01)
+    later = (6400, 5200, 6800, 7600)
+    replies = host.run(0.06, host.frame(MsgType.SET_TARGETS, native.targets_body(later)))
+    telems = [Telemetry.decode(f.body) for f in replies if f.type == MsgType.TELEM]
+    if chip.resets or chip.core.faults or not chip.usart1.overruns:
+        return f"after an overrun: resets {dict(chip.resets)}, faults {chip.core.faults[:1]}"
+    if not telems or telems[-1].applied_q != later or not telems[-1].crc_errors:
+        return f"after an overrun: TELEM {telems[-1:]} (the loss must count, the targets apply)"
+    if chip.pins().pulses_us != tuple(q / 4 for q in later):
+        return f"pins after an overrun: {chip.pins()}"
     # A main loop stuck for good: the IWDG resets the chip after about 100 ms, the pins go quiet.
     stuck = chip.core.time_s
     chip.core.freeze()
@@ -251,7 +379,7 @@ def test_the_firmware_passes_the_conversation() -> None:
     assert _conversation(build_elf("f4")) is None
 
 
-@pytest.mark.parametrize("mutant", MUTANTS, ids=lambda m: m.name)
+@pytest.mark.parametrize("mutant", ALL_MUTANTS, ids=lambda m: m.name)
 def test_each_register_mistake_is_caught(mutant: Mutant, mutant_elves: dict[str, Path]) -> None:
     caught = _conversation(mutant_elves[mutant.name])
     assert caught is not None, f"{mutant.name}: the emulated board works with this mistake"

@@ -21,6 +21,8 @@ int main(void)
         if (n > 0) {
             board_receive(&board, chunk, n, systick_ms);
         }
+        /* A byte the line lost counts as a bad frame does (TELEM's crc_errors): the host sees it. */
+        board.decoder.errors += usart1_take_line_errors();
         board_tick(&board, systick_ms);
         pwm_set(board.applied_q);
         iwdg_refresh();

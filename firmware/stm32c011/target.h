@@ -6,8 +6,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
-/* clock.c: SYSCLK = HCLK = PCLK = CLOCK_HZ from HSI48 undivided, one flash wait state. The one
-   place the clock is stated: SysTick, the baud rate and the PWM timer are worked out from it. */
+/* clock.c: SYSCLK = HCLK = PCLK = CLOCK_HZ from HSI48 (its divider and the flash wait states follow
+   CLOCK_HZ). The one place the clock is stated: SysTick, the baud rate and the PWM timer are worked
+   out from it. */
 #define CLOCK_HZ 48000000u
 void clock_init(void);
 
@@ -27,6 +28,7 @@ void pwm_set(const uint16_t pulse_q[4]);
 void usart1_init(void);
 size_t usart1_read(uint8_t *out, size_t cap);
 int usart1_rx_pending(void);
+uint16_t usart1_take_line_errors(void); /* line errors (overrun, framing, noise) since the last call */
 bool usart1_write(void *ctx, const uint8_t *data, size_t len);
 void usart1_irq_handler(void);
 

@@ -9,6 +9,8 @@ static volatile uint8_t rx_tail;
 static volatile uint8_t tx_ring[256];
 static volatile uint8_t tx_head;
 static volatile uint8_t tx_tail;
+/* Bytes the line lost or damaged (overrun, framing, noise, parity), for the main loop to count. */
+static volatile uint16_t line_errors;
 
 #define BAUD 115200u
 
@@ -31,8 +33,10 @@ void usart1_irq_handler(void)
 {
     uint32_t isr = USART1_ISR;
     if (isr & (USART_ISR_PE | USART_ISR_FE | USART_ISR_NE | USART_ISR_ORE)) {
-        /* Clear or the interrupt repeats; a damaged byte still goes in, the CRC rejects its frame. */
+        /* Clear or the interrupt repeats (an overrun keeps it pending until ORECF); a damaged byte
+           still goes in, the CRC rejects its frame. */
         USART1_ICR = USART_ICR_ERRORS;
+        line_errors++;
     }
     if (isr & USART_ISR_RXNE) {
         uint8_t byte = (uint8_t)USART1_RDR;
@@ -61,6 +65,15 @@ size_t usart1_read(uint8_t *out, size_t cap)
         out[n++] = rx_ring[rx_tail];
         rx_tail++;
     }
+    return n;
+}
+
+uint16_t usart1_take_line_errors(void)
+{
+    __asm volatile("cpsid i" ::: "memory"); /* the interrupt counts: read and clear as one */
+    uint16_t n = line_errors;
+    line_errors = 0;
+    __asm volatile("cpsie i" ::: "memory");
     return n;
 }
 

@@ -138,6 +138,7 @@ class EmulatedBoard(PtyBoard):
         self.pace = pace
         super().__init__(link, what="emulated board")
         self._stalled = False
+        self._held: bytearray | None = None
         self._tx_pending = b""
         self._real_s = 0.0
 
@@ -147,13 +148,14 @@ class EmulatedBoard(PtyBoard):
     def power_cycle(self) -> None:
         """Power off and on: a fresh chip (SRAM lost), the firmware boots again."""
         with self.lock:
-            self.chip = self._boot()
+            self.chip = self._boot(connected=self.chip.usart1.connected)
 
     def _reboot(self) -> None:
         self.power_cycle()
 
-    def _boot(self) -> Stm32c011:
+    def _boot(self, *, connected: bool = True) -> Stm32c011:
         chip = Stm32c011(self._segments, **self._options)  # type: ignore[arg-type]
+        chip.usart1.set_connected(connected)
         chip.run(BOOT_S)
         return chip
 
@@ -164,6 +166,21 @@ class EmulatedBoard(PtyBoard):
             if fill:
                 self._pty.fill()
         self._kick()
+
+    def hold(self) -> None:
+        """Keep what the host sends from here on back from the chip (`release` lets it go)."""
+        with self.lock:
+            self._held = bytearray()
+
+    def release(self) -> int:
+        """Let the bytes held since `hold` reach USART1 at once, faster than the firmware can
+        drain them (an overrun on demand); returns how many there were."""
+        with self.lock:
+            held, self._held = self._held, None
+            if held:
+                self.chip.usart1.burst(bytes(held))
+        self._kick()
+        return len(held or b"")
 
     def resume(self) -> None:
         """Read the pty again (any filler is discarded first)."""
@@ -237,12 +254,14 @@ class EmulatedBoard(PtyBoard):
         with self.lock:
             self._pty.plug()
             self._tx_pending = b""
+            self.chip.usart1.set_connected(True)
 
     def _unplug(self) -> None:
         with self.lock:
             self._pty.unplug()
             self._stalled = False
             self._tx_pending = b""
+            self.chip.usart1.set_connected(False)  # RX undriven: what PB7's pull makes of it
 
     def _write_host(self, data: bytes) -> None:
         if self._pty.master is None:
@@ -261,7 +280,9 @@ class EmulatedBoard(PtyBoard):
                 master = self._pty.master if not self._stalled else None
                 if master is not None:
                     data = self._pty.read()
-                    if data:
+                    if data and self._held is not None:
+                        self._held += data
+                    elif data:
                         self.chip.usart1.feed(data)
                 self.chip.run(CHUNK_S)
                 now_emu = self.chip.core.time_s

@@ -43,9 +43,12 @@ from unicorn import (
     UC_ARCH_ARM,
     UC_HOOK_INTR,
     UC_HOOK_MEM_WRITE,
+    UC_HOOK_MEM_WRITE_PROT,
     UC_MODE_MCLASS,
     UC_MODE_THUMB,
     UC_PROT_ALL,
+    UC_PROT_EXEC,
+    UC_PROT_READ,
     Uc,
     UcError,
 )
@@ -53,6 +56,8 @@ from unicorn import arm_const as arm
 from unicorn.unicorn_py3.unicorn import MMIO_READ_CFUNC as _MMIO_READ
 from unicorn.unicorn_py3.unicorn import MMIO_WRITE_CFUNC as _MMIO_WRITE
 from unicorn.unicorn_py3.unicorn import uclib as _uclib
+
+from app.boards.emulator.memcheck import Unaligned
 
 __all__ = [
     "CPI",
@@ -206,7 +211,11 @@ class Registers:
     def set_word(self, address: int, value: int) -> None:
         self._w[(address - self.base) >> 2] = value & 0xFFFFFFFF
 
-    def _exists(self, address: int, what: str) -> bool:
+    def _exists(self, address: int, what: str, size: int = 4) -> bool:
+        if address & (size - 1):
+            if self.on_bad is not None:
+                self.on_bad(address, f"unaligned {size}-byte {what}")
+            return False
         if self.words is None or address & ~3 in self.words:
             return True
         if self.on_bad is not None:
@@ -215,7 +224,7 @@ class Registers:
 
     def mmio_read(self, uc: Uc, offset: int, size: int, data: object) -> int:
         address = self.base + offset
-        if not self._exists(address, "read"):
+        if not self._exists(address, "read", size):
             return 0
         if self.clocked is not None and not self.clocked():
             return int.from_bytes(self._reset_image[offset : offset + size], "little")
@@ -228,7 +237,7 @@ class Registers:
 
     def mmio_write(self, uc: Uc, offset: int, size: int, value: int, data: object) -> None:
         address = self.base + offset
-        if not self._exists(address, "write") or (self.clocked is not None and not self.clocked()):
+        if not self._exists(address, "write", size) or (self.clocked is not None and not self.clocked()):
             return
         self.mem[offset : offset + size] = (value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
         fn = self._writers.get(address & ~3)
@@ -249,6 +258,9 @@ class CortexM0:
         hclk_hz: the core clock, asked for at every slice (the chip's RCC sets it).
         cpi: cycles per instruction (see `CPI`).
         on_reset_request: called when the firmware writes SYSRESETREQ to AIRCR.
+        check_alignment: HardFault an unaligned halfword or word access to memory, as ARMv6-M
+            does (`memcheck`; with it unicorn takes every load and store through a hook, which
+            costs the emulator some 15 % of its speed). Register windows always check.
     """
 
     def __init__(
@@ -257,7 +269,9 @@ class CortexM0:
         hclk_hz: Callable[[], float],
         cpi: float = CPI,
         on_reset_request: Callable[[], None] | None = None,
+        check_alignment: bool = True,
     ) -> None:
+        self.check_alignment = check_alignment
         self.uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
         self.uc.ctl_set_cpu_model(arm.UC_CPU_ARM_CORTEX_M0)
         self._hclk_hz = hclk_hz
@@ -266,6 +280,7 @@ class CortexM0:
         self._regions: list[tuple[int, int, bytes]] = []
         self._registers: dict[int, Registers] = {}
         self._mmio_callbacks: list[tuple[object, object]] = []
+        self._alignment: list[Unaligned] = []
         self._hook_error: BaseException | None = None
         self.irq_lines: dict[int, Callable[[], bool]] = {}
         """Level-sensitive interrupt lines by IRQ number (the peripherals' request outputs)."""
@@ -275,6 +290,9 @@ class CortexM0:
         self.exceptions_taken = 0
         self.deepest = 0
         """The most exceptions active at once (2 = one handler preempted another)."""
+        self.ignored_stores: list[tuple[int, int]] = []
+        """(address, size) of the last stores to read-only memory (flash), which were ignored."""
+        self.ignored_store_count = 0
         self.faults: list[str] = []
         """What went wrong, one line each (bad access, bad instruction, bad EXC_RETURN, lockup)."""
         self.locked_up = False
@@ -313,11 +331,29 @@ class CortexM0:
         self._reset_private()
 
     # ------------------------------------------------------------------ memory
-    def map(self, base: int, size: int, data: bytes = b"") -> None:
-        """Map RAM-backed memory (1 KB multiples) holding `data` at reset, zeros after it."""
-        self.uc.mem_map(base, size, UC_PROT_ALL)
-        self._regions.append((base, size, bytes(data)))
-        self.uc.mem_write(base, bytes(data))
+    def map(self, base: int, size: int, data: bytes = b"", *, fill: int = 0, read_only: bool = False) -> None:
+        """Map memory (1 KB multiples) holding `data` at reset, `fill` bytes after it.
+
+        `read_only` memory (flash) ignores the core's plain stores, as the chip's flash does
+        outside its programming sequence; each is counted in `ignored_stores`. The engine
+        enforces it (the page is mapped without write permission), so no hook runs for the
+        loads and fetches.
+        """
+        self.uc.mem_map(base, size, UC_PROT_READ | UC_PROT_EXEC if read_only else UC_PROT_ALL)
+        image = bytes(data).ljust(size, bytes([fill]))
+        self._regions.append((base, size, image))
+        self.uc.mem_write(base, image)
+        if read_only:
+            self.uc.hook_add(UC_HOOK_MEM_WRITE_PROT, self._ignored_store, begin=base, end=base + size - 1)
+        if self.check_alignment:
+            self._alignment.append(Unaligned(self.uc, base, base + size - 1))
+
+    def _ignored_store(self, uc: Uc, access: int, address: int, size: int, value: int, data: object) -> bool:
+        """A store to read-only memory: ignored (the engine then goes on with the next instruction)."""
+        self.ignored_stores.append((address, size))
+        del self.ignored_stores[:-16]
+        self.ignored_store_count += 1
+        return True
 
     def map_registers(
         self,
@@ -370,8 +406,12 @@ class CortexM0:
             raise UcError(status)
 
     def _bad_access(self, address: int, what: str) -> None:
-        """An access to a register offset nobody models: stop the slice, then a HardFault."""
-        self._trap = self._trap or f"{what} of unmodelled register {address:#010x}"
+        """An access to a register offset nobody models (or unaligned): stop the slice, then a
+        HardFault."""
+        if what.startswith("unaligned"):
+            self._trap = self._trap or f"{what} at register {address:#010x}"
+        else:
+            self._trap = self._trap or f"{what} of unmodelled register {address:#010x}"
         self.uc.emu_stop()
 
     def on_read(self, begin: int, end: int, fn: ReadHook) -> None:
@@ -408,7 +448,7 @@ class CortexM0:
         """Place an image in mapped memory, and make it part of what a reset restores."""
         for i, (base, size, init) in enumerate(self._regions):
             if base <= address and address + len(data) <= base + size:
-                image = bytearray(init.ljust(size, b"\x00"))
+                image = bytearray(init)
                 image[address - base : address - base + len(data)] = data
                 self._regions[i] = (base, size, bytes(image))
                 self.uc.mem_write(address, data)
@@ -419,9 +459,9 @@ class CortexM0:
     def reset(self, *, keep: tuple[int, ...] = ()) -> None:
         """Reset: memory regions back to their reset image (except bases in `keep`, e.g. SRAM),
         SP and PC from the vector table at 0 (the boot alias of flash)."""
-        for base, size, init in self._regions:
+        for base, _size, init in self._regions:
             if base not in keep:
-                self.uc.mem_write(base, init.ljust(size, b"\x00"))
+                self.uc.mem_write(base, init)
         for regs in set(self._registers.values()):
             regs.reset()
         self._reset_private()
@@ -490,6 +530,10 @@ class CortexM0:
         if self._hook_error is not None:
             error, self._hook_error = self._hook_error, None
             raise error
+        for check in self._alignment:
+            unaligned = check.take()
+            if unaligned is not None:
+                self._trap = self._trap or unaligned
         self._pc = self._pc_reg.read()[0]
         if self._trap is not None:
             self._fault(f"{self._trap} at pc {self._pc:#010x}")

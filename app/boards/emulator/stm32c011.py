@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import random
 from collections.abc import Callable
 
 from app.boards.emulator.cortexm import CPI, MAX_SLICE_S, CortexM0, Registers
@@ -62,6 +63,8 @@ BAUD_TOLERANCE = 0.025
 """How far the chip's rate may sit from the host's before bytes are garbage (16× oversampling
 tolerates some 3.75 % between both ends in all)."""
 FRAME_S = 0.020
+NOISE_MEAN_S = 1e-3
+"""Mean time between the spurious bytes a floating RX line picks up."""
 """The servo frame the pins are measured over."""
 
 TIM3_BASE = 0x40000400
@@ -91,7 +94,7 @@ ZERO_WAIT_MAX_HZ = 24e6
 """The fastest HCLK flash serves with LATENCY = 0 (RM0490)."""
 
 # GPIO
-_MODER, _PUPDR, _ODR, _BSRR, _AFRL, _AFRH, _GPIO_BRR = 0x00, 0x0C, 0x14, 0x18, 0x20, 0x24, 0x28
+_MODER, _OTYPER, _PUPDR, _ODR, _BSRR, _AFRL, _AFRH, _GPIO_BRR = 0x00, 0x04, 0x0C, 0x14, 0x18, 0x20, 0x24, 0x28
 _GPIO_WORDS = tuple(range(0x00, 0x2C, 4))
 _MODE_OUTPUT, _MODE_AF = 1, 2
 PWM_PINS = (0, 1, 2, 3)
@@ -105,6 +108,9 @@ _CR1, _CR2, _BRR, _ISR, _ICR, _RDR, _TDR, _PRESC_R = 0x00, 0x04, 0x0C, 0x1C, 0x2
 _USART_WORDS = tuple(range(0x00, 0x30, 4))
 _UE, _RE, _TE, _RXNEIE, _TCIE, _TXEIE = 1 << 0, 1 << 2, 1 << 3, 1 << 5, 1 << 6, 1 << 7
 _PCE, _M0, _OVER8, _M1 = 1 << 10, 1 << 12, 1 << 15, 1 << 28
+_CR3 = 0x08
+_CR1_LOCKED = 1 << 29 | _M1 | 0x3FF << 16 | _OVER8 | _M0 | 1 << 11 | _PCE | 1 << 9
+"""CR1's bits written only while UE = 0: FIFOEN, M1, DEAT, DEDT, OVER8, M0, WAKE, PCE, PS."""
 _FE, _ORE, _RXNE, _TC, _TXE, _TEACK, _REACK = 1 << 1, 1 << 3, 1 << 5, 1 << 6, 1 << 7, 1 << 21, 1 << 22
 
 # Timers
@@ -122,13 +128,15 @@ _TCR1, _EGR, _CCMR1, _CCMR2, _CCER, _CNT, _PSC, _ARR, _CCR1, _BDTR = (
 )
 _TIM1_WORDS = tuple(range(0x00, 0x48, 4))
 _TIM3_WORDS = tuple(w for w in range(0x00, 0x44, 4) if w != 0x30)  # no RCR, no BDTR
-_CEN, _ARPE, _UG, _MOE = 1 << 0, 1 << 7, 1 << 0, 1 << 15
+_CEN, _UDIS, _DIR, _CMS, _ARPE, _UG, _MOE = 1 << 0, 1 << 1, 1 << 4, 3 << 5, 1 << 7, 1 << 0, 1 << 15
 _PWM1, _PWM2, _FORCE_LOW, _FORCE_HIGH = 6, 7, 4, 5
 
 # IWDG
 _IWDG_KR, _IWDG_PR, _IWDG_RLR, _IWDG_SR, _IWDG_WINR = 0x00, 0x04, 0x08, 0x0C, 0x10
 _IWDG_WORDS = (0x00, 0x04, 0x08, 0x0C, 0x10)
 _IWDG_UPDATE_S = 5 / LSI_HZ
+_IWDG_BUSY = {_IWDG_PR: 1 << 0, _IWDG_RLR: 1 << 1, _IWDG_WINR: 1 << 2}
+"""SR's PVU, RVU and WVU: the update of PR, RLR or WINR is on its way to the LSI domain."""
 """PR/RLR/WINR reach the LSI domain some five LSI periods after a write (SR shows it)."""
 
 
@@ -166,8 +174,8 @@ class Usart:
         self.regs.on_write(base + _TDR, base + _TDR + 4, self._tdr_write)
         self.regs.on_read(base + _RDR, base + _RDR + 4, self._rdr_read)
         self.regs.on_write(base + _ICR, base + _ICR + 4, self._icr_write)
-        for offset in (_CR1, _CR2, _BRR, _PRESC_R):
-            self.regs.on_write(base + offset, base + offset + 4, lambda a, s, v: self.changed())
+        for offset in (_CR1, _CR2, _CR3, _BRR, _PRESC_R):
+            self.regs.on_write(base + offset, base + offset + 4, self._config_write)
         chip.core.irq_lines[USART1_IRQ] = self.irq
         self._w = self.regs._w  # the registers as words, for the paths run at every slice
         self._rcc_w = chip.rcc._w
@@ -177,17 +185,26 @@ class Usart:
         """Bytes written to TDR while the transmitter was off (they never reach the wire)."""
         self.tx_overwritten = 0
         """Bytes lost because TDR was written again before it was free (TXE low)."""
+        self.ignored_writes = 0
+        """Configuration writes lost because the USART was enabled (UE = 1)."""
         self.rx_dropped = 0
         """Bytes that arrived while the receiver was off or the RX pin was not USART1_RX."""
         self.overruns = 0
+        self.rx_made_up = 0
+        """Bytes an undriven RX line made up (noise, or a break while pulled down)."""
         """Bytes lost because the previous one was still in RDR (ORE)."""
         self.rx_queue = bytearray()
+        self._burst = bytearray()
+        self.connected = True
+        """The cable is plugged in: the host's TX drives RX (idle high)."""
+        self._noise_next_s: float | None = None
         """Bytes on their way in (`feed`), delivered one line byte time apart."""
         self.last_rx_s: float | None = None
         """Emulated time the last byte came in."""
         self.reset()
 
     def reset(self) -> None:
+        self._config = {o: self.reg(o) for o in (_CR1, _CR2, _CR3, _BRR, _PRESC_R)}
         self._line_cache: tuple[float, bool, bool, bool] | None = None
         self._rx_next_s: float | None = None
         self._tdr: int | None = None
@@ -231,6 +248,25 @@ class Usart:
                 chip.pin_is("B", _RX_PIN, _USART1_AF),
             )
         return line
+
+    def _config_write(self, address: int, size: int, value: int) -> None:
+        """BRR, PRESC, CR2, CR3 and CR1's frame and oversampling bits take writes only while UE
+        is 0 (RM0490: "can only be written when the USART is disabled"). The strict reading of
+        a write while UE is 1: it is ignored, the register keeps what it held."""
+        offset = address - self.base
+        held = self._config[offset]
+        if self._config[_CR1] & _UE and self.chip.clocked(_RCC_APBENR2, _USART1EN):
+            if offset == _CR1:
+                value = self.reg(_CR1) & ~_CR1_LOCKED | held & _CR1_LOCKED
+                if value & _CR1_LOCKED != self.reg(_CR1) & _CR1_LOCKED:
+                    self.ignored_writes += 1
+                self._set(_CR1, value)
+            else:
+                if self.reg(offset) != held:
+                    self.ignored_writes += 1
+                self._set(offset, held)
+        self._config[offset] = self.reg(offset)
+        self.changed()
 
     def changed(self) -> None:
         """The configuration the line depends on was written."""
@@ -304,8 +340,37 @@ class Usart:
             self._rx_next_s = self.chip.core.time_s + 10.0 / self.line_baud
         self.rx_queue += data
 
-    def deliver(self, byte: int) -> None:
-        """One byte has come in on RX (now)."""
+    def burst(self, data: bytes) -> None:
+        """Bytes held back by the link and let go at once, faster than any wire (all at the end
+        of the next slice): the receiver overruns unless the firmware reads RDR in between."""
+        self._burst += data
+
+    def set_connected(self, connected: bool) -> None:
+        """Plug or unplug the cable: unplugged, nothing drives RX, and the line is what PB7's
+        pull makes of it (`_floating`)."""
+        self.connected = connected
+        self._noise_next_s = None
+
+    def _floating(self) -> str | None:
+        """What an undriven RX line does: None (pulled up: idle, as a line should be), "low"
+        (pulled down: a break, a 0x00 with a framing error every byte time), "noise" (no pull:
+        it floats and picks up noise, seeded bytes at random times)."""
+        if self.connected:
+            return None
+        pull = self.chip.pull("B", _RX_PIN)
+        return None if pull == "up" else "low" if pull == "down" else "noise"
+
+    def _next_noise(self, now: float) -> None:
+        kind = self._floating()
+        if kind is None:
+            self._noise_next_s = float("inf")
+        elif kind == "low":
+            self._noise_next_s = now + 10.0 / self.line_baud
+        else:
+            self._noise_next_s = now + self.chip._noise.expovariate(1 / NOISE_MEAN_S)
+
+    def deliver(self, byte: int, *, error: bool = False) -> None:
+        """One byte has come in on RX (now); `error`: it came with a framing error."""
         self.last_rx_s = self.chip.core.time_s
         _, matches, _, rx_pin = self._line()
         if not self.enabled(_RE) or not rx_pin:
@@ -318,6 +383,8 @@ class Usart:
             return
         if not matches:
             byte, isr = garble(byte), isr | _FE
+        elif error:
+            isr |= _FE
         self._set(_RDR, byte)
         self._set(_ISR, isr | _RXNE)
 
@@ -330,12 +397,31 @@ class Usart:
 
     def next_event_s(self) -> float:
         t = self._rx_next_s if self.rx_queue and self._rx_next_s is not None else float("inf")
+        if self._burst:
+            return self.chip.core.time_s
+        if not self.connected:
+            if self._noise_next_s is None:
+                self._next_noise(self.chip.core.time_s)
+            t = min(t, self._noise_next_s)  # type: ignore[type-var]
         return min(t, self._shift_end_s) if self._shift_end_s is not None else t
 
     def after_slice(self) -> None:
-        if self._shift_end_s is None and not self.rx_queue:
+        if self._shift_end_s is None and not self.rx_queue and self.connected and not self._burst:
             return
         now = self.chip.core.time_s
+        if self._burst:
+            data, self._burst = self._burst, bytearray()
+            for byte in data:
+                self.deliver(byte)
+        while not self.connected and (self._noise_next_s or 0.0) <= now:
+            if self._noise_next_s is not None:
+                noise = self.chip._noise
+                self.rx_made_up += 1
+                if self._floating() == "low":
+                    self.deliver(0, error=True)
+                else:  # a spurious start bit: some byte, its stop bit as likely wrong as right
+                    self.deliver(noise.randrange(256), error=noise.random() < 0.5)
+            self._next_noise(self._noise_next_s or now)
         while self._shift_end_s is not None and now >= self._shift_end_s:
             end, self._shift_end_s = self._shift_end_s, None
             self._load_shift(end)  # back to back: the next byte starts as the last one ends
@@ -415,15 +501,30 @@ class Timer:
         """One count of the prescaled timer clock, as in effect."""
         return (self._psc + 1) / self.chip.timer_clock_hz()
 
+    def _centre_aligned(self) -> bool:
+        return bool(self.reg(_TCR1) & _CMS)
+
+    def period_ticks(self) -> int:
+        """Ticks from one update to the next: ARR + 1 counting up or down, 2 × ARR up and down
+        (centre-aligned: the counter goes 0..ARR..0)."""
+        return 2 * self._arr if self._centre_aligned() else self._arr + 1
+
     def period_s(self) -> float:
-        return (self._arr + 1) * self.tick_s()
+        return max(1, self.period_ticks()) * self.tick_s()
 
     def _start(self, now: float) -> None:
         self._period_start_s = now
         self.next_update_s = now + self.period_s()
 
     def update(self, now: float) -> None:
-        """An update event: the buffered values take effect and a period begins."""
+        """An update event: the buffered values take effect and a period begins.
+
+        With UDIS set no update event is generated: the counter restarts (at UG, or as it
+        wraps) but the shadow registers keep what they hold (RM0490, TIMx_CR1.UDIS)."""
+        if self.reg(_TCR1) & _UDIS:
+            self._period_start_s = now
+            self.next_update_s = now + self.period_s() if self.running() else None
+            return
         self.updates += 1
         self._psc = self.reg(_PSC) & 0xFFFF
         self._arr = self.reg(_ARR) & 0xFFFF
@@ -457,15 +558,28 @@ class Timer:
         if not ccer >> (4 * ch) & 1 or (self.advanced and not self.reg(_BDTR) & _MOE):
             return None
         ccmr = self.reg(_CCMR1 if ch < 2 else _CCMR2) >> (8 * (ch % 2))
+        if ccmr & 3:
+            return None  # CCxS != 00: the channel is an input capture, its pin is not driven
         mode = (ccmr >> 4 & 7) | (ccmr >> 16 & 1) << 3
-        period = self._arr + 1
+        period = self.period_ticks()
         high = 0
         if mode == _FORCE_HIGH:
             high = period
         elif self.running() and mode in (_PWM1, _PWM2):
-            high = min(self._ccr[ch], period)
+            high = self._active_ticks(self._ccr[ch], period)
             high = high if mode == _PWM1 else period - high
         return period - high if ccer >> (4 * ch + 1) & 1 else high
+
+    def _active_ticks(self, ccr: int, period: int) -> int:
+        """Ticks per period OCxREF is active in PWM mode 1 (RM0490, PWM mode): counting up,
+        while CNT < CCRx; counting down (DIR), while CNT <= CCRx, so CCRx = 0 still gives one
+        tick (0 % is not possible down); centre-aligned, while CNT < CCRx on the way up and on
+        the way down, twice CCRx per period."""
+        if self._centre_aligned():
+            return min(2 * ccr, period)
+        if self.reg(_TCR1) & _DIR:
+            return min(ccr + 1, period)
+        return min(ccr, period)
 
     def outputs_us(self) -> tuple[float | None, ...]:
         """Each channel's high time per period in µs (None: not driven)."""
@@ -477,7 +591,15 @@ class Timer:
 
 
 class Iwdg:
-    """The independent watchdog on the 32 kHz LSI: keys, write protection, the reload timeout."""
+    """The independent watchdog on the 32 kHz LSI: keys, write protection, the update busy flags,
+    the reload timeout and the window.
+
+    PR, RLR and WINR live in the LSI domain: a write reaches it some five LSI periods later, and
+    SR shows PVU, RVU or WVU until then. A write to one of them while its flag is set is ignored
+    (RM0490 asks to wait for the flag; the strict reading of a write that does not is that it is
+    lost). A refresh (0xAAAA) reloads the counter from RLR as the LSI domain holds it; with the
+    window on (WINR below RLR), a refresh while the counter is still above WINR resets the chip.
+    """
 
     def __init__(self, chip: Stm32c011, base: int) -> None:
         self.chip, self.base = chip, base
@@ -490,19 +612,42 @@ class Iwdg:
         self.regs.on_read(base + _IWDG_SR, base + _IWDG_SR + 4, self._sr_read)
         self.refreshes = 0
         """Reloads by the 0xAAAA key since reset."""
+        self.ignored_writes = 0
+        """Writes to PR, RLR or WINR lost: locked, or while that register's update was busy."""
+        self.window_violation: str | None = None
+        """Why the watchdog reset the chip early (a refresh above the window), if it did."""
         self.reset()
 
     def reset(self) -> None:
         """Stopped (a system reset stops a watchdog started by software), registers locked."""
         self.deadline_s: float | None = None
         self._unlocked = False
-        self._busy_until_s = 0.0
-        self._held = {o: self.regs.word(self.base + o) for o in (_IWDG_PR, _IWDG_RLR, _IWDG_WINR)}
+        self._reload_s = 0.0
+        self._held = {o: self.regs.word(self.base + o) for o in _IWDG_BUSY}
+        """What each register reads (the last write taken)."""
+        self._lsi = dict(self._held)
+        """What the LSI domain holds (the counter works from these)."""
+        self._busy_until = dict.fromkeys(_IWDG_BUSY, 0.0)
+
+    def _domain(self, offset: int) -> int:
+        """A register's value in the LSI domain now (an update that has gone through counts)."""
+        if self.chip.core.time_s >= self._busy_until[offset]:
+            self._lsi[offset] = self._held[offset]
+        return self._lsi[offset]
+
+    def _tick_s(self) -> float:
+        return (4 << min(self._domain(_IWDG_PR) & 7, 6)) / LSI_HZ
 
     def timeout_s(self) -> float:
-        """The time a reload gives, from PR and RLR as they are now."""
-        prescaler = 4 << min(self.regs.word(self.base + _IWDG_PR) & 7, 6)
-        return prescaler * ((self.regs.word(self.base + _IWDG_RLR) & 0xFFF) + 1) / LSI_HZ
+        """The time a reload gives, from PR and RLR as the LSI domain holds them."""
+        return self._tick_s() * ((self._domain(_IWDG_RLR) & 0xFFF) + 1)
+
+    def counter(self) -> int:
+        """The down-counter now (RLR just after a reload)."""
+        if self.deadline_s is None:
+            return self._domain(_IWDG_RLR) & 0xFFF
+        left = (self.deadline_s - self.chip.core.time_s) / self._tick_s()
+        return max(0, min(0xFFF, int(left)))
 
     def _kr_write(self, address: int, size: int, value: int) -> None:
         key, core = value & 0xFFFF, self.chip.core
@@ -514,20 +659,33 @@ class Iwdg:
             if self.deadline_s is None:
                 self.deadline_s = core.time_s + self.timeout_s()
         elif key == 0xAAAA and self.deadline_s is not None:
+            window = self._domain(_IWDG_WINR) & 0xFFF
+            count = self.counter()
+            if window < (self._domain(_IWDG_RLR) & 0xFFF) and count > window:
+                # RM0490: a reload while the counter is above the window value resets the chip.
+                self.window_violation = f"IWDG refreshed at counter {count}, above the window {window}"
+                self.deadline_s = core.time_s
+                core.uc.emu_stop()
+                return
             self.deadline_s = core.time_s + self.timeout_s()
             self.refreshes += 1
 
     def _protected_write(self, address: int, size: int, value: int) -> None:
         offset = address - self.base
-        if not self._unlocked:
-            self.regs.set_word(address, self._held[offset])  # write-protected: ignored
+        now = self.chip.core.time_s
+        if not self._unlocked or now < self._busy_until[offset]:
+            self.regs.set_word(address, self._held[offset])  # locked or busy: ignored
+            self.ignored_writes += 1
             return
+        self._domain(offset)  # the update before this one has gone through
         self._held[offset] = self.regs.word(address)
-        self._busy_until_s = self.chip.core.time_s + _IWDG_UPDATE_S
+        self._busy_until[offset] = now + _IWDG_UPDATE_S
+        if offset == _IWDG_WINR and self.deadline_s is not None:
+            self.deadline_s = now + self.timeout_s()  # writing WINR reloads the counter too
 
     def _sr_read(self, address: int, size: int) -> None:
-        busy = self.chip.core.time_s < self._busy_until_s
-        self.regs.set_word(address, 0x7 if busy else 0)
+        now = self.chip.core.time_s
+        self.regs.set_word(address, sum(bit for o, bit in _IWDG_BUSY.items() if now < self._busy_until[o]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -553,6 +711,9 @@ class Stm32c011:
         variant: "f4" (16 KB of flash) or "f6" (32 KB).
         cpi: cycles per instruction (see `cortexm.CPI`).
         line_baud: the host's rate on the other end of USART1.
+        seed: what power-on SRAM holds and the noise a floating RX line picks up (the same
+            seed gives the same run).
+        check_alignment: fault unaligned memory accesses (see `cortexm.CortexM0`).
     """
 
     def __init__(
@@ -562,16 +723,26 @@ class Stm32c011:
         variant: str = "f6",
         cpi: float = CPI,
         line_baud: int = LINE_BAUD,
+        seed: int = 0,
+        check_alignment: bool = True,
     ) -> None:
         if variant not in FLASH_KB:
             raise HardwareError(f"variant is one of {', '.join(FLASH_KB)}, got {variant!r}")
         self.variant = variant
         self.flash_size = FLASH_KB[variant] * 1024
         self._clock_cache: tuple[float, float, float] | None = None
-        self.core = CortexM0(hclk_hz=self.hclk_hz, cpi=cpi, on_reset_request=self._software_reset)
+        self.core = CortexM0(
+            hclk_hz=self.hclk_hz,
+            cpi=cpi,
+            on_reset_request=self._software_reset,
+            check_alignment=check_alignment,
+        )
         core = self.core
-        core.map(FLASH_BASE, self.flash_size)
-        core.map(SRAM_BASE, SRAM_SIZE)
+        self.seed = seed
+        rng = random.Random(seed)
+        core.map(FLASH_BASE, self.flash_size, fill=0xFF, read_only=True)  # erased: 0xFF
+        core.map(SRAM_BASE, SRAM_SIZE, rng.randbytes(SRAM_SIZE))  # power-on SRAM: whatever it held
+        self._noise = random.Random(rng.getrandbits(64))
         self._pins_dirty = True
         self.rcc = core.map_registers(
             RCC_BASE,
@@ -585,7 +756,6 @@ class Stm32c011:
             FLASH_R_BASE, 0x400, {FLASH_R_BASE: 0x00000600}, words=frozenset([FLASH_R_BASE])
         )
         self.flash.on_write(FLASH_R_BASE, FLASH_R_BASE + 4, self._clock_written)
-        self._check_flash = True
         self.gpio: dict[int, Registers] = {}
         for base, moder in ((GPIOA_BASE, 0xEBFFFFFF), (GPIOB_BASE, 0xFFFFFFFF)):
             reset = {base + _MODER: moder} | ({base + _PUPDR: 0x24000000} if base == GPIOA_BASE else {})
@@ -688,17 +858,15 @@ class Stm32c011:
         self.pins_changed()
 
     def _clock_written(self, address: int, size: int, value: int) -> None:
-        """RCC or the flash latency changed: clocks and wait states are checked after the slice."""
+        """RCC or the flash latency changed: the wait states are checked at this very store, so
+        a core clock raised above 24 MHz before LATENCY is, even by one instruction, fails."""
         self._clock_cache = None
-        self._check_flash = True
-
-    def _check_wait_states(self) -> None:
-        self._check_flash = False
         if not self.core.locked_up and self.hclk_hz() > ZERO_WAIT_MAX_HZ and self.flash_latency() == 0:
             mhz = self.hclk_hz() / 1e6
             self.core.lock_up(
                 f"flash read at {mhz:g} MHz with LATENCY = 0 (good to 24 MHz): instruction fetch fails"
             )
+            self.core.uc.emu_stop()
 
     # ------------------------------------------------------------------ GPIO
     def _gpio_bsrr(self, base: int) -> Callable[[int, int, int], None]:
@@ -737,6 +905,22 @@ class Stm32c011:
         base = self._port(port)
         return self.gpio[base].word(base + (_AFRL if pin < 8 else _AFRH)) >> (4 * (pin % 8)) & 0xF
 
+    def pull(self, port: str, pin: int) -> str:
+        """The pin's PUPDR setting: "up", "down" or "none" (reserved 11 reads as none)."""
+        base = self._port(port)
+        if not self.clocked(_RCC_IOPENR, _IOPEN[base]):
+            return "none"
+        bits = self.gpio[base].word(base + _PUPDR) >> (2 * pin) & 3
+        return {1: "up", 2: "down"}.get(bits, "none")
+
+    def _drives_high(self, port: str, pin: int) -> bool:
+        """An output's high level reaches the line: push-pull, or open drain with the pull-up
+        (OTYPER = 1 only sinks; with no pull the line floats, with the pull-down it stays low)."""
+        base = self._port(port)
+        if not self.gpio[base].word(base + _OTYPER) >> pin & 1:
+            return True
+        return self.pull(port, pin) == "up"
+
     def pin_is(self, port: str, pin: int, function: int) -> bool:
         return self.pin_function(port, pin) == function
 
@@ -763,6 +947,8 @@ class Stm32c011:
                 ticks = tim.output_ticks(ch)
                 if ticks is not None:
                     high_us, on = round(ticks * tim.tick_s() * 1e6 * frames, 6), True
+            if on and high_us and not self._drives_high("A", pin):
+                high_us, on = 0.0, False  # open drain: the high phase floats (or is pulled low)
             pulses.append(high_us)
             driven.append(on)
         return PinSample(
@@ -810,8 +996,6 @@ class Stm32c011:
     def step(self, limit_s: float) -> None:
         """Run the core for one slice ending no later than `limit_s`, then the chip's events."""
         core = self.core
-        if self._check_flash:
-            self._check_wait_states()
         for _ in range(3):
             # A byte the code starts sending in this slice is an event not known before it: a
             # slice of at most a byte time keeps TXE from staying low longer than the chip's.
