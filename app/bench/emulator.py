@@ -40,22 +40,22 @@ __all__ = ["run"]
 ARM = native.ARM_MAGIC.to_bytes(2, "little")
 
 
-def _chip() -> Stm32c011:
+def _chip(*, check_alignment: bool = True) -> Stm32c011:
     # Imported late: these import unicorn, an optional dependency (`run` says when it is missing).
     from app.boards.emulator.board import build_elf
     from app.boards.emulator.elf import load_segments
     from app.boards.emulator.stm32c011 import Stm32c011
 
-    chip = Stm32c011(load_segments(build_elf()))
+    chip = Stm32c011(load_segments(build_elf()), check_alignment=check_alignment)
     chip.run(0.1)  # boot and warm the translation cache
     chip.usart1.feed(native.encode_frame(native.MsgType.ARM, 0, ARM))
     chip.run(0.05)
     return chip
 
 
-def _speed(seconds: float, traffic: str) -> tuple[float, float]:
+def _speed(seconds: float, traffic: str, *, check_alignment: bool = True) -> tuple[float, float]:
     """(emulated s per CPU s, instructions run per emulated s) under a load."""
-    chip = _chip()
+    chip = _chip(check_alignment=check_alignment)
     rng = random.Random(7)
     frame = 1
     t_emu, i0 = chip.core.time_s, chip.core.instructions
@@ -159,6 +159,7 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
     idle, idle_ips = _speed(seconds, "idle")
     targets, _ = _speed(seconds, "targets")
     stream, _ = _speed(seconds / 2, "bytes")
+    unchecked, _ = _speed(seconds, "targets", check_alignment=False)
     paced = _paced_loaded(3.0 if quick else 10.0)
     return [
         Figure(
@@ -178,6 +179,12 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
             targets >= 4.0,
         ),
         Figure("emu_stream_speed", "emulated s per CPU s, 115200-baud byte stream", stream, "x"),
+        Figure(
+            "emu_targets_speed_no_alignment_check",
+            "the same at 50 Hz SET_TARGETS without the unaligned-access check (what the check costs)",
+            unchecked,
+            "x",
+        ),
         Figure(
             "emu_idle_minstr_per_emulated_s",
             "instructions counted per emulated s, idle (a busy core at 48 MHz: 32 M)",

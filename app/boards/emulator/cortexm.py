@@ -53,8 +53,10 @@ from unicorn import (
     UcError,
 )
 from unicorn import arm_const as arm
+from unicorn.unicorn_py3.unicorn import HOOK_INTR_CFUNC as _HOOK_INTR
 from unicorn.unicorn_py3.unicorn import MMIO_READ_CFUNC as _MMIO_READ
 from unicorn.unicorn_py3.unicorn import MMIO_WRITE_CFUNC as _MMIO_WRITE
+from unicorn.unicorn_py3.unicorn import uc_hook_h as _uc_hook_h
 from unicorn.unicorn_py3.unicorn import uclib as _uclib
 
 from app.boards.emulator.memcheck import Unaligned
@@ -224,7 +226,10 @@ class Registers:
 
     def mmio_read(self, uc: Uc, offset: int, size: int, data: object) -> int:
         address = self.base + offset
-        if not self._exists(address, "read", size):
+        words = self.words
+        if (offset & (size - 1) or (words is not None and address & ~3 not in words)) and not self._exists(
+            address, "read", size
+        ):
             return 0
         if self.clocked is not None and not self.clocked():
             return int.from_bytes(self._reset_image[offset : offset + size], "little")
@@ -237,7 +242,12 @@ class Registers:
 
     def mmio_write(self, uc: Uc, offset: int, size: int, value: int, data: object) -> None:
         address = self.base + offset
-        if not self._exists(address, "write", size) or (self.clocked is not None and not self.clocked()):
+        words = self.words
+        if (offset & (size - 1) or (words is not None and address & ~3 not in words)) and not self._exists(
+            address, "write", size
+        ):
+            return
+        if self.clocked is not None and not self.clocked():
             return
         self.mem[offset : offset + size] = (value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
         fn = self._writers.get(address & ~3)
@@ -306,11 +316,14 @@ class CortexM0:
         self._trap: str | None = None
         self._vectors: dict[int, tuple[int, ...]] = {}
         self._hclk = 12e6  # until the first slice asks the chip
-        self.uc.hook_add(UC_HOOK_INTR, self._interrupt_hook)
+        self._raw_hook(UC_HOOK_INTR, _HOOK_INTR(self._raw_interrupt))
         sp, pc, lr, xpsr, primask = (
             getattr(arm, f"UC_ARM_REG_{r}") for r in ("SP", "PC", "LR", "XPSR", "PRIMASK")
         )
         self._entry_regs = RegisterBatch(self.uc, [*_FRAME_REGS, sp, xpsr, primask])
+        self._after_regs = RegisterBatch(self.uc, [pc, *_FRAME_REGS, sp, xpsr, primask])
+        self._state: list[int] | None = None
+        """The registers `_entry_regs` reads, as the last slice left them (None: not known)."""
         self._entry_writes = RegisterBatch(self.uc, [sp, lr, primask])
         self._return_reads = RegisterBatch(self.uc, [sp, pc, primask])
         self._chain_writes = RegisterBatch(self.uc, [lr, pc])
@@ -405,6 +418,29 @@ class CortexM0:
         if status:
             raise UcError(status)
 
+    def _raw_hook(self, kind: int, callback: object) -> None:
+        """A hook called by the engine without the binding's wrappers (see `_mmio_map`)."""
+        handle = _uc_hook_h()
+        self._mmio_callbacks.append((callback, handle))
+        status = _uclib.uc_hook_add(
+            self.uc._uch,
+            ctypes.byref(handle),
+            kind,
+            callback,
+            ctypes.c_void_p(0),
+            ctypes.c_uint64(1),
+            ctypes.c_uint64(0),
+        )
+        if status:
+            raise UcError(status)
+
+    def _raw_interrupt(self, handle: object, intno: int, data: object) -> None:
+        try:
+            self._interrupt_hook(self.uc, intno, None)
+        except BaseException as exc:
+            self._hook_error = self._hook_error or exc
+            self.uc.emu_stop()
+
     def _bad_access(self, address: int, what: str) -> None:
         """An access to a register offset nobody models (or unaligned): stop the slice, then a
         HardFault."""
@@ -474,6 +510,7 @@ class CortexM0:
         sp, pc = self.read32(self.boot_base), self.read32(self.boot_base + 4)
         self.uc.reg_write(arm.UC_ARM_REG_MSP, sp)
         self.uc.reg_write(arm.UC_ARM_REG_SP, sp)
+        self._state = None
         self._pc = pc & ~1
         if not pc & 1:
             self._fault(f"reset vector {pc:#010x} is not a Thumb address")
@@ -534,7 +571,9 @@ class CortexM0:
             unaligned = check.take()
             if unaligned is not None:
                 self._trap = self._trap or unaligned
-        self._pc = self._pc_reg.read()[0]
+        # PC and what an exception entry stacks, in one call: a core that sleeps next keeps them
+        state = self._after_regs.read()
+        self._pc, self._state = state[0], state[1:]
         if self._trap is not None:
             self._fault(f"{self._trap} at pc {self._pc:#010x}")
         elif self._after_wfi():
@@ -666,13 +705,14 @@ class CortexM0:
 
     def _take(self, best: tuple[int, int]) -> bool:
         """`_take_pending` for the (priority, exception) `_best_pending` found."""
-        state = self._entry_regs.read()  # the frame, SP, xPSR and PRIMASK in one call
+        state = self._state or self._entry_regs.read()  # the frame, SP, xPSR and PRIMASK
         if state[-1] & 1 and best[1] != EXC_HARDFAULT:
             if not self._cpsie_next():
                 return True
             state[-1] = 0  # `cpsie i` ran: the exception is taken right after it
             if best[0] >= self._current_priority():
                 self._primask_reg.write((0,))
+                self._state = None
                 return False
         if best[0] < self._current_priority():
             self._enter(best[1], state)
@@ -681,6 +721,7 @@ class CortexM0:
     def _enter(self, exc: int, state: list[int] | None = None) -> None:
         uc = self.uc
         *regs, sp, xpsr, primask = self._entry_regs.read() if state is None else state
+        self._state = None
         xpsr = xpsr & 0xF0000000 | 1 << 24 | (self.active[-1] if self.active else 0)
         if sp & 4:
             sp -= 4
