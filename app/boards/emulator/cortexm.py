@@ -189,6 +189,8 @@ class Registers:
         self.words = words
         self.clocked = clocked
         self.on_bad: BadAccess | None = None
+        self.gate: tuple[memoryview, int, int] | None = None
+        """(words, index, bit): the clock enable bit, where `clocked` would look it up (faster)."""
         image = bytearray(size)
         for address, value in reset.items():
             image[address - base : address - base + 4] = value.to_bytes(4, "little")
@@ -231,6 +233,9 @@ class Registers:
             address, "read", size
         ):
             return 0
+        gate = self.gate
+        if gate is not None and not gate[0][gate[1]] & gate[2]:
+            return int.from_bytes(self._reset_image[offset : offset + size], "little")
         if self.clocked is not None and not self.clocked():
             return int.from_bytes(self._reset_image[offset : offset + size], "little")
         fn = self._readers.get(address & ~3)
@@ -246,6 +251,9 @@ class Registers:
         if (offset & (size - 1) or (words is not None and address & ~3 not in words)) and not self._exists(
             address, "write", size
         ):
+            return
+        gate = self.gate
+        if gate is not None and not gate[0][gate[1]] & gate[2]:
             return
         if self.clocked is not None and not self.clocked():
             return
@@ -316,6 +324,7 @@ class CortexM0:
         self._trap: str | None = None
         self._vectors: dict[int, tuple[int, ...]] = {}
         self._hclk = 12e6  # until the first slice asks the chip
+        self._hclk_stale = True
         self._raw_hook(UC_HOOK_INTR, _HOOK_INTR(self._raw_interrupt))
         sp, pc, lr, xpsr, primask = (
             getattr(arm, f"UC_ARM_REG_{r}") for r in ("SP", "PC", "LR", "XPSR", "PRIMASK")
@@ -538,8 +547,10 @@ class CortexM0:
 
         Asleep (after WFI) or locked up, no instruction runs: time goes straight to that end.
         """
-        self._hclk = hclk = self._hclk_hz()  # clock changes take effect at the next slice
-        end = limit_s if limit_s < self.time_s + MAX_SLICE_S else self.time_s + MAX_SLICE_S
+        if self._hclk_stale:  # clock changes take effect at the next slice
+            self._hclk, self._hclk_stale = self._hclk_hz(), False
+        hclk, now = self._hclk, self.time_s
+        end = limit_s if limit_s < now + MAX_SLICE_S else now + MAX_SLICE_S
         tick = self._tick_next_s
         if tick is not None and tick < end:
             end = tick
@@ -548,16 +559,15 @@ class CortexM0:
             return
         best = self._best_pending()
         if self.sleeping:
-            if best is None or best[0] >= self._current_priority():
+            if best is None or (self.active and best[0] >= self._current_priority()):
                 self._sleep_until(end)
                 return
             self.sleeping, self._slice = False, AWAKE_SLICE
-        if self.time_s + run_s < end:
-            end = self.time_s + run_s
+        if now + run_s < end:
+            end = now + run_s
         waiting = best is not None and self._take(best)
-        n = max(1, min(int((end - self.time_s) * hclk / self.cpi), self._slice))
-        if waiting:
-            n = min(n, MASKED_SLICE)
+        n = int((end - self.time_s) * hclk / self.cpi)
+        n = 1 if n < 1 or waiting else n if n < self._slice else self._slice
         self._trap = None
         try:
             # `until` = 0 never comes: the firmware runs from flash at 0x08000000.
@@ -568,9 +578,8 @@ class CortexM0:
             error, self._hook_error = self._hook_error, None
             raise error
         for check in self._alignment:
-            unaligned = check.take()
-            if unaligned is not None:
-                self._trap = self._trap or unaligned
+            if check.hits():
+                self._trap = self._trap or check.take()
         # PC and what an exception entry stacks, in one call: a core that sleeps next keeps them
         state = self._after_regs.read()
         self._pc, self._state = state[0], state[1:]
@@ -578,11 +587,16 @@ class CortexM0:
             self._fault(f"{self._trap} at pc {self._pc:#010x}")
         elif self._after_wfi():
             self.sleeping = True
-        else:
-            self._slice = min(2 * self._slice, 1 << 20)  # busy code: longer slices, fewer calls
+        elif self._slice < 1 << 20:
+            self._slice *= 2  # busy code: longer slices, fewer calls
         self.instructions += n
         self.time_s += n * self.cpi / hclk
-        self._systick_advance()
+        if self._countflag_read or (self._tick_next_s is not None and self.time_s >= self._tick_next_s):
+            self._systick_advance()
+
+    def clock_changed(self) -> None:
+        """The core clock may have changed: ask for it again before the next slice."""
+        self._hclk_stale = True
 
     def _cpsie_next(self) -> bool:
         """Step over a `cpsie i` at the PC here without a slice of its own (the caller clears
@@ -618,7 +632,8 @@ class CortexM0:
         """No instruction runs (asleep or locked up): time goes straight to `end`."""
         if end > self.time_s:
             self.time_s = end
-        self._systick_advance()
+        if self._countflag_read or (self._tick_next_s is not None and self.time_s >= self._tick_next_s):
+            self._systick_advance()
 
     def _current_priority(self) -> int:
         """The priority the core runs at: the most urgent active exception's, or Thread mode's."""

@@ -97,6 +97,10 @@ class Unaligned:
                 state.address, state.size, state.type = address, size, access
                 uc.emu_stop()
 
+    def hits(self) -> int:
+        """Unaligned accesses since the last `take` (0: nothing to say, cheap to ask)."""
+        return self._state.hits
+
     def take(self) -> str | None:
         """The first unaligned access since the last call, in words, or None."""
         state = self._state

@@ -168,8 +168,8 @@ class Usart:
             0x400,
             {base + _ISR: _TC | _TXE},
             words=_words(base, _USART_WORDS),
-            clocked=lambda: chip.clocked(_RCC_APBENR2, _USART1EN),
         )
+        self.regs.gate = (chip.rcc._w, _RCC_APBENR2 >> 2, _USART1EN)  # the clock enable bit
         self.regs.on_read(base + _ISR, base + _ISR + 4, self._isr_read)
         self.regs.on_write(base + _TDR, base + _TDR + 4, self._tdr_write)
         self.regs.on_read(base + _RDR, base + _RDR + 4, self._rdr_read)
@@ -448,8 +448,8 @@ class Timer:
             0x400,
             {base + _ARR: 0xFFFF},
             words=_words(base, _TIM1_WORDS if advanced else _TIM3_WORDS),
-            clocked=self.clocked,
         )
+        self.regs.gate = (chip.rcc._w, enable[0] >> 2, enable[1])  # the clock enable bit
         self.regs.on_write(base, base + 0x48, self._write)
         self.regs.on_read(base + _CNT, base + _CNT + 4, self._cnt_read)
         self.updates = 0
@@ -628,6 +628,10 @@ class Iwdg:
         self._lsi = dict(self._held)
         """What the LSI domain holds (the counter works from these)."""
         self._busy_until = dict.fromkeys(_IWDG_BUSY, 0.0)
+        self._settled_s = 0.0
+        """From then on no update is on its way to the LSI domain."""
+        self._reload: float | None = None
+        """The timeout a refresh gives, once settled and with no window (None: work it out)."""
 
     def _domain(self, offset: int) -> int:
         """A register's value in the LSI domain now (an update that has gone through counts)."""
@@ -659,8 +663,18 @@ class Iwdg:
             if self.deadline_s is None:
                 self.deadline_s = core.time_s + self.timeout_s()
         elif key == 0xAAAA and self.deadline_s is not None:
+            now = core.time_s
+            if now >= self._settled_s and self._reload is not None:
+                # Nothing on its way to the LSI domain, no window: the refresh the main loop
+                # makes every pass, without working the registers out again.
+                self.deadline_s = now + self._reload
+                self.refreshes += 1
+                return
             window = self._domain(_IWDG_WINR) & 0xFFF
             count = self.counter()
+            if now >= self._settled_s:
+                no_window = window >= (self._domain(_IWDG_RLR) & 0xFFF)
+                self._reload = self.timeout_s() if no_window else None
             if window < (self._domain(_IWDG_RLR) & 0xFFF) and count > window:
                 # RM0490: a reload while the counter is above the window value resets the chip.
                 self.window_violation = f"IWDG refreshed at counter {count}, above the window {window}"
@@ -680,6 +694,8 @@ class Iwdg:
         self._domain(offset)  # the update before this one has gone through
         self._held[offset] = self.regs.word(address)
         self._busy_until[offset] = now + _IWDG_UPDATE_S
+        self._settled_s = max(self._busy_until.values())
+        self._reload = None
         if offset == _IWDG_WINR and self.deadline_s is not None:
             self.deadline_s = now + self.timeout_s()  # writing WINR reloads the counter too
 
@@ -764,8 +780,8 @@ class Stm32c011:
                 0x400,
                 reset,
                 words=_words(base, _GPIO_WORDS),
-                clocked=lambda bit=_IOPEN[base]: self.clocked(_RCC_IOPENR, bit),
             )
+            regs.gate = (self.rcc._w, _RCC_IOPENR >> 2, _IOPEN[base])  # the clock enable bit
             regs.on_write(base + _BSRR, base + _BSRR + 4, self._gpio_bsrr(base))
             regs.on_write(base + _GPIO_BRR, base + _GPIO_BRR + 4, self._gpio_brr(base))
             regs.on_write(base, base + 0x18, lambda a, s, v: self.pins_changed())
@@ -861,6 +877,7 @@ class Stm32c011:
         """RCC or the flash latency changed: the wait states are checked at this very store, so
         a core clock raised above 24 MHz before LATENCY is, even by one instruction, fails."""
         self._clock_cache = None
+        self.core.clock_changed()
         if not self.core.locked_up and self.hclk_hz() > ZERO_WAIT_MAX_HZ and self.flash_latency() == 0:
             mhz = self.hclk_hz() / 1e6
             self.core.lock_up(
@@ -995,13 +1012,13 @@ class Stm32c011:
 
     def step(self, limit_s: float) -> None:
         """Run the core for one slice ending no later than `limit_s`, then the chip's events."""
-        core = self.core
+        core, usart = self.core, self.usart1
         for _ in range(3):
             # A byte the code starts sending in this slice is an event not known before it: a
             # slice of at most a byte time keeps TXE from staying low longer than the chip's.
-            usart = self.usart1
             run_s = usart.byte_s() if usart.enabled(_TE) else MAX_SLICE_S
-            core.step(min(limit_s, self.next_event_s()), run_s=run_s)
+            end = self.next_event_s()
+            core.step(limit_s if limit_s < end else end, run_s=run_s)
             self._events()
             # Asleep, the slice was a jump to the next event, which may wake the core: that
             # slice, and the one it wakes the core for, are taken here rather than in calls of
@@ -1012,9 +1029,11 @@ class Stm32c011:
     def _events(self) -> None:
         """What falls due at the end of a slice: bytes, timer updates, resets, the pins."""
         core = self.core
+        now = core.time_s
         self.usart1.after_slice()
-        self.tim1.after_slice()
-        self.tim3.after_slice()
+        for timer in (self.tim1, self.tim3):
+            if timer.next_update_s is not None and now >= timer.next_update_s:
+                timer.after_slice()
         if self._clear_reset_flags:
             self.rcc.set_word(RCC_BASE + _RCC_CSR2, self._rcc(_RCC_CSR2) & 0x00FFFFFF & ~_CSR2_RMVF)
             self._clear_reset_flags = False
