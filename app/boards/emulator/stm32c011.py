@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 import random
 from collections.abc import Callable
 
@@ -271,6 +272,8 @@ class Usart:
     def changed(self) -> None:
         """The configuration the line depends on was written."""
         self._line_cache = None
+        if not self.connected:
+            self._noise_next_s = None  # PB7's pull may have changed: the line is looked at again
 
     def matches_line(self) -> bool:
         """Rate within tolerance and 8N1: the host reads what the chip sends, and vice versa."""
@@ -650,8 +653,8 @@ class Iwdg:
         """The down-counter now (RLR just after a reload)."""
         if self.deadline_s is None:
             return self._domain(_IWDG_RLR) & 0xFFF
-        left = (self.deadline_s - self.chip.core.time_s) / self._tick_s()
-        return max(0, min(0xFFF, int(left)))
+        left = (self.deadline_s - self.chip.core.time_s) / self._tick_s()  # RLR + 1 ticks at a reload
+        return max(0, min(0xFFF, math.ceil(left) - 1))
 
     def _kr_write(self, address: int, size: int, value: int) -> None:
         key, core = value & 0xFFFF, self.chip.core
