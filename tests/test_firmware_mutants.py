@@ -353,7 +353,8 @@ def _conversation(elf: Path) -> str | None:
     # Overrun while armed: 32 bytes let go at once. The firmware clears ORE, counts the loss,
     # keeps its pins and keeps answering (the bytes are frame delimiters, so only ORE counts).
     chip.usart1.burst(bytes(32))
-    host.run(0.01)
+    if not [f for f in host.run(0.025) if f.type == MsgType.TELEM]:  # a storm is told apart at once
+        return f"no TELEM in 25 ms after an overrun, {chip.core.exceptions_taken} exceptions"
     later = (6400, 5200, 6800, 7600)
     replies = host.run(0.06, host.frame(MsgType.SET_TARGETS, native.targets_body(later)))
     telems = [Telemetry.decode(f.body) for f in replies if f.type == MsgType.TELEM]
