@@ -1,6 +1,7 @@
 #include "board.h"
 
 #include <stdbool.h>
+#include <string.h>
 
 #include "le.h"
 #include "servo.h"
@@ -179,19 +180,23 @@ static void on_frame(struct board *b, const struct frame *f, bool apply)
 void board_receive(struct board *b, const uint8_t *data, size_t len, uint32_t now_ms)
 {
     struct frame f;
-    /* First pass on a copy of the decoder: which complete frame is the newest valid SET_TARGETS?
-     * A wrong-length one is refused on its own and must not hide a valid one before it. */
-    struct frame_decoder probe = b->decoder;
     size_t count = 0, newest = (size_t)-1;
-    for (size_t i = 0; i < len; i++) {
-        if (frame_decoder_push(&probe, data[i], &f)) {
-            if (f.type == MSG_SET_TARGETS && f.body_len == TARGETS_BODY_LEN) {
-                newest = count;
+    /* First pass on a copy of the decoder: which complete frame is the newest valid SET_TARGETS?
+     * A wrong-length one is refused on its own and must not hide a valid one before it. Only a
+     * delimiter completes a frame: a chunk without one (most of the chip's one-byte reads) needs
+     * no first pass, nor the copy of the decoder it takes. */
+    if (memchr(data, 0, len) != NULL) {
+        struct frame_decoder probe = b->decoder;
+        for (size_t i = 0; i < len; i++) {
+            if (frame_decoder_push(&probe, data[i], &f)) {
+                if (f.type == MSG_SET_TARGETS && f.body_len == TARGETS_BODY_LEN) {
+                    newest = count;
+                }
+                count++;
             }
-            count++;
         }
+        count = 0;
     }
-    count = 0;
     for (size_t i = 0; i < len; i++) {
         if (frame_decoder_push(&b->decoder, data[i], &f)) {
             b->last_valid_ms = now_ms;
