@@ -550,7 +550,7 @@ def test_an_overrun_while_armed_is_cleared_counted_and_survived(board: EmulatedB
     for _ in range(4):
         host.send(MsgType.SET_TARGETS, native.targets_body((7200,) * 4))
     deadline = time.monotonic() + TIMEOUT
-    while len(board._held or b"") < burst and time.monotonic() < deadline:
+    while board.held() < burst and time.monotonic() < deadline:
         time.sleep(0.01)
     t0 = board.time_s()
     assert board.release() == burst

@@ -172,6 +172,11 @@ class EmulatedBoard(PtyBoard):
         with self.lock:
             self._held = bytearray()
 
+    def held(self) -> int:
+        """Bytes held back since `hold` (0 when not holding)."""
+        with self.lock:
+            return len(self._held or b"")
+
     def release(self) -> int:
         """Let the bytes held since `hold` reach USART1 at once, faster than the firmware can
         drain them (an overrun on demand); returns how many there were."""

@@ -172,8 +172,9 @@ class Registers:
     A read hook runs before the value is read (it may set the word); a write hook runs after the
     written bytes are stored (it may correct them, e.g. for write-1-to-clear bits). Only the words
     in `words` exist: an access to any other offset goes to `on_bad` (a HardFault naming the
-    address) instead of reading or writing memory. While `clocked()` is false the peripheral's
-    clock is gated off: writes are ignored and reads give the reset values, hooks do not run.
+    address) instead of reading or writing memory, and so does an unaligned access. While the
+    peripheral's clock is gated off (`gate`, or `clocked()` false), writes are ignored and reads
+    give the reset values, hooks do not run.
     """
 
     def __init__(
@@ -267,10 +268,9 @@ class CortexM0:
     """The core, its private peripherals (SysTick, NVIC, SCB) and its memory.
 
     Device registers are unicorn MMIO windows served from Python (`Registers`): only accesses
-    to them call back. A memory hook would do too, but while one exists unicorn slows every
-    memory access down (measured: 76 → 45 M instructions/s with a single hook), so registers
-    the firmware touches on every main-loop pass (the PWM compare registers, the watchdog key)
-    sit in plain memory and are read between slices instead.
+    to them call back, through callbacks of our own (the binding's wrappers cost a third of an
+    access). The one memory hook is the alignment check (`memcheck`, in C): unicorn takes every
+    access to a hooked page through it at some 400 ns, which is why it is optional.
 
     Args:
         hclk_hz: the core clock, asked for at every slice (the chip's RCC sets it).

@@ -8,20 +8,29 @@ chip does, the model does, including the ways it goes wrong:
 - **Clock gates** (RCC_IOPENR, RCC_APBENR1/2): a peripheral whose enable bit is off ignores
   writes and reads its reset values, so an unclocked GPIO port leaves its pins analog (reset).
 - **Flash**: a core clock above 24 MHz with LATENCY = 0 cannot fetch instructions: the core locks
-  up with a fault naming the setting.
+  up at the very store that sets it so, with a fault naming the setting. Flash reads 0xFF past
+  the image and ignores plain stores (`CortexM0.ignored_stores`).
+- **SRAM** powers up holding seeded random bytes (`seed`), kept through resets.
 - **Pins** (GPIOA PA0..PA3): a pin carries TIM1_CHx only in alternate-function mode with AF5;
   what the timer puts there comes from OCxM (PWM mode 1 or 2, forced levels), CCxP (polarity),
-  CCxE and MOE, with compare values that reach the pin at update events when preloaded. The pins
-  are sampled as the high time per 20 ms frame (`PinSample`), the truth the tests read.
+  CCxE and MOE, with compare values that reach the pin at update events when preloaded; an
+  open-drain output (OTYPER) drives no high level unless pulled up. The pins are sampled as the
+  high time per 20 ms frame (`PinSample`), the truth the tests read.
 - **TIM1/TIM3**: PSC always, ARR with ARPE, and preloaded CCRx take effect at update events (UG
-  or the counter's overflow), which are events in emulated time.
+  or the counter's overflow), which are events in emulated time; UDIS suppresses them; CMS
+  (centre-aligned) and DIR (down) change the period and the active time; a channel whose CCxS
+  makes it an input drives nothing.
 - **USART1**: the baud rate comes from the kernel clock, PRESC, BRR and OVER8; a rate or frame
   format the host's line (115200 8N1) does not match turns every byte into garbage both ways.
   PB6/PB7 carry USART1 only in AF0 on a clocked port. TDR and the shift register are modelled:
   TXE is low for a byte time once both are full, and a byte written over a full TDR replaces the
-  one there (it is lost).
-- **IWDG**: PR and RLR take writes only after the 0x5555 key (any other key locks them again),
-  and the timeout is worked out from what they hold at each reload; the reset values give 512 ms.
+  one there (it is lost). BRR, PRESC, CR2, CR3 and CR1's frame bits ignore writes while UE = 1.
+  Unplugged (`Usart.set_connected`), RX is what PB7's pull makes of it: idle, a break, or noise;
+  `Usart.burst` lets bytes go at once, so that the receiver overruns.
+- **IWDG**: PR, RLR and WINR take writes only after the 0x5555 key (any other key locks them
+  again) and not while their update is busy (PVU, RVU, WVU); the timeout is worked out from what
+  the LSI domain holds at each reload (the reset values give 512 ms), and a refresh above the
+  window (WINR) resets the chip.
 
 Clocks: SYSCLK = HSISYS = 48 MHz / 2^HSIDIV (RCC_CR[13:11], /4 after reset), HCLK = SYSCLK /
 HPRE, PCLK = HCLK / PPRE, timer clock = PCLK (×2 when PPRE divides), USART1 from PCLK, SYSCLK or
