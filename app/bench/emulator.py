@@ -97,6 +97,22 @@ def _busy(n: int, seconds: float) -> Iterator[None]:
             p.join(timeout=5)
 
 
+@contextlib.contextmanager
+def _any_core() -> Iterator[None]:
+    """Free to run on every core for the block (the bench pins itself to one): the paced board
+    is measured as it runs in a process of its own, where the scheduler puts it."""
+    try:
+        pinned = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (AttributeError, OSError):
+        pinned = None
+    try:
+        yield
+    finally:
+        if pinned is not None:
+            os.sched_setaffinity(0, pinned)
+
+
 @dataclasses.dataclass(frozen=True)
 class _Paced:
     """The paced board under load, as its host saw it."""
@@ -116,7 +132,7 @@ def _paced_loaded(seconds: float) -> _Paced:
     process, as the bridge is) streaming SET_TARGETS at 50 Hz and reading TELEM."""
     from app.boards.emulator.board import EmulatedBoard, build_elf  # late: unicorn is optional
 
-    with EmulatedBoard(build_elf()) as board, serial.Serial(board.path, timeout=0.005) as port:
+    with _any_core(), EmulatedBoard(build_elf()) as board, serial.Serial(board.path, timeout=0.005) as port:
         decoder = native.FrameDecoder()
         port.write(native.encode_frame(native.MsgType.ARM, 1, ARM))
         with _busy(2, seconds + 2.0):
