@@ -43,13 +43,23 @@ from unicorn import (
     UC_ARCH_ARM,
     UC_HOOK_INTR,
     UC_HOOK_MEM_WRITE,
+    UC_HOOK_MEM_WRITE_PROT,
     UC_MODE_MCLASS,
     UC_MODE_THUMB,
     UC_PROT_ALL,
+    UC_PROT_EXEC,
+    UC_PROT_READ,
     Uc,
     UcError,
 )
 from unicorn import arm_const as arm
+from unicorn.unicorn_py3.unicorn import HOOK_INTR_CFUNC as _HOOK_INTR
+from unicorn.unicorn_py3.unicorn import MMIO_READ_CFUNC as _MMIO_READ
+from unicorn.unicorn_py3.unicorn import MMIO_WRITE_CFUNC as _MMIO_WRITE
+from unicorn.unicorn_py3.unicorn import uc_hook_h as _uc_hook_h
+from unicorn.unicorn_py3.unicorn import uclib as _uclib
+
+from app.boards.emulator.memcheck import Unaligned
 
 __all__ = [
     "CPI",
@@ -90,6 +100,7 @@ _EXCP_EXCEPTION_EXIT = 8
 _EXCP_NAMES = {1: "undefined instruction", 2: "SVC", 3: "prefetch abort", 4: "data abort", 7: "BKPT"}
 _THREAD_PRIORITY = 256
 _WFI = 0xBF30
+_CPSIE_I = 0xB662
 
 SCS = 0xE000E000
 SYST_CSR, SYST_RVR, SYST_CVR, SYST_CALIB = 0xE000E010, 0xE000E014, 0xE000E018, 0xE000E01C
@@ -161,8 +172,9 @@ class Registers:
     A read hook runs before the value is read (it may set the word); a write hook runs after the
     written bytes are stored (it may correct them, e.g. for write-1-to-clear bits). Only the words
     in `words` exist: an access to any other offset goes to `on_bad` (a HardFault naming the
-    address) instead of reading or writing memory. While `clocked()` is false the peripheral's
-    clock is gated off: writes are ignored and reads give the reset values, hooks do not run.
+    address) instead of reading or writing memory, and so does an unaligned access. While the
+    peripheral's clock is gated off (`gate`, or `clocked()` false), writes are ignored and reads
+    give the reset values, hooks do not run.
     """
 
     def __init__(
@@ -178,6 +190,8 @@ class Registers:
         self.words = words
         self.clocked = clocked
         self.on_bad: BadAccess | None = None
+        self.gate: tuple[memoryview, int, int] | None = None
+        """(words, index, bit): the clock enable bit, where `clocked` would look it up (faster)."""
         image = bytearray(size)
         for address, value in reset.items():
             image[address - base : address - base + 4] = value.to_bytes(4, "little")
@@ -202,7 +216,11 @@ class Registers:
     def set_word(self, address: int, value: int) -> None:
         self._w[(address - self.base) >> 2] = value & 0xFFFFFFFF
 
-    def _exists(self, address: int, what: str) -> bool:
+    def _exists(self, address: int, what: str, size: int = 4) -> bool:
+        if address & (size - 1):
+            if self.on_bad is not None:
+                self.on_bad(address, f"unaligned {size}-byte {what}")
+            return False
         if self.words is None or address & ~3 in self.words:
             return True
         if self.on_bad is not None:
@@ -211,8 +229,14 @@ class Registers:
 
     def mmio_read(self, uc: Uc, offset: int, size: int, data: object) -> int:
         address = self.base + offset
-        if not self._exists(address, "read"):
+        words = self.words
+        if (offset & (size - 1) or (words is not None and address & ~3 not in words)) and not self._exists(
+            address, "read", size
+        ):
             return 0
+        gate = self.gate
+        if gate is not None and not gate[0][gate[1]] & gate[2]:
+            return int.from_bytes(self._reset_image[offset : offset + size], "little")
         if self.clocked is not None and not self.clocked():
             return int.from_bytes(self._reset_image[offset : offset + size], "little")
         fn = self._readers.get(address & ~3)
@@ -224,7 +248,15 @@ class Registers:
 
     def mmio_write(self, uc: Uc, offset: int, size: int, value: int, data: object) -> None:
         address = self.base + offset
-        if not self._exists(address, "write") or (self.clocked is not None and not self.clocked()):
+        words = self.words
+        if (offset & (size - 1) or (words is not None and address & ~3 not in words)) and not self._exists(
+            address, "write", size
+        ):
+            return
+        gate = self.gate
+        if gate is not None and not gate[0][gate[1]] & gate[2]:
+            return
+        if self.clocked is not None and not self.clocked():
             return
         self.mem[offset : offset + size] = (value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
         fn = self._writers.get(address & ~3)
@@ -236,15 +268,17 @@ class CortexM0:
     """The core, its private peripherals (SysTick, NVIC, SCB) and its memory.
 
     Device registers are unicorn MMIO windows served from Python (`Registers`): only accesses
-    to them call back. A memory hook would do too, but while one exists unicorn slows every
-    memory access down (measured: 76 → 45 M instructions/s with a single hook), so registers
-    the firmware touches on every main-loop pass (the PWM compare registers, the watchdog key)
-    sit in plain memory and are read between slices instead.
+    to them call back, through callbacks of our own (the binding's wrappers cost a third of an
+    access). The one memory hook is the alignment check (`memcheck`, in C): unicorn takes every
+    access to a hooked page through it at some 400 ns, which is why it is optional.
 
     Args:
         hclk_hz: the core clock, asked for at every slice (the chip's RCC sets it).
         cpi: cycles per instruction (see `CPI`).
         on_reset_request: called when the firmware writes SYSRESETREQ to AIRCR.
+        check_alignment: HardFault an unaligned halfword or word access to memory, as ARMv6-M
+            does (`memcheck`; with it unicorn takes every load and store through a hook, which
+            costs the emulator some 15 % of its speed). Register windows always check.
     """
 
     def __init__(
@@ -253,7 +287,9 @@ class CortexM0:
         hclk_hz: Callable[[], float],
         cpi: float = CPI,
         on_reset_request: Callable[[], None] | None = None,
+        check_alignment: bool = True,
     ) -> None:
+        self.check_alignment = check_alignment
         self.uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
         self.uc.ctl_set_cpu_model(arm.UC_CPU_ARM_CORTEX_M0)
         self._hclk_hz = hclk_hz
@@ -261,6 +297,9 @@ class CortexM0:
         self._on_reset_request = on_reset_request
         self._regions: list[tuple[int, int, bytes]] = []
         self._registers: dict[int, Registers] = {}
+        self._mmio_callbacks: list[tuple[object, object]] = []
+        self._alignment: list[Unaligned] = []
+        self._hook_error: BaseException | None = None
         self.irq_lines: dict[int, Callable[[], bool]] = {}
         """Level-sensitive interrupt lines by IRQ number (the peripherals' request outputs)."""
         self.time_s = 0.0
@@ -269,6 +308,9 @@ class CortexM0:
         self.exceptions_taken = 0
         self.deepest = 0
         """The most exceptions active at once (2 = one handler preempted another)."""
+        self.ignored_stores: list[tuple[int, int]] = []
+        """(address, size) of the last stores to read-only memory (flash), which were ignored."""
+        self.ignored_store_count = 0
         self.faults: list[str] = []
         """What went wrong, one line each (bad access, bad instruction, bad EXC_RETURN, lockup)."""
         self.locked_up = False
@@ -276,18 +318,25 @@ class CortexM0:
         """The core executed WFI and waits for an exception."""
         self._slice = AWAKE_SLICE
         self._wfi_at: dict[int, bool] = {}
+        self._cpsie_at: dict[int, bool] = {}
         self._priorities: dict[int, int] = {}
         self.vector_base = 0
         self._trap: str | None = None
         self._vectors: dict[int, tuple[int, ...]] = {}
         self._hclk = 12e6  # until the first slice asks the chip
-        self.uc.hook_add(UC_HOOK_INTR, self._interrupt_hook)
+        self._hclk_stale = True
+        self._raw_hook(UC_HOOK_INTR, _HOOK_INTR(self._raw_interrupt))
         sp, pc, lr, xpsr, primask = (
             getattr(arm, f"UC_ARM_REG_{r}") for r in ("SP", "PC", "LR", "XPSR", "PRIMASK")
         )
-        self._entry_regs = RegisterBatch(self.uc, [*_FRAME_REGS, sp, xpsr])
-        self._entry_writes = RegisterBatch(self.uc, [sp, lr])
-        self._return_reads = RegisterBatch(self.uc, [sp, pc])
+        self._entry_regs = RegisterBatch(self.uc, [*_FRAME_REGS, sp, xpsr, primask])
+        self._after_regs = RegisterBatch(self.uc, [pc, *_FRAME_REGS, sp, xpsr, primask])
+        self._state: list[int] | None = None
+        """The registers `_entry_regs` reads, as the last slice left them (None: not known)."""
+        self._entry_writes = RegisterBatch(self.uc, [sp, lr, primask])
+        self._return_reads = RegisterBatch(self.uc, [sp, pc, primask])
+        self._chain_writes = RegisterBatch(self.uc, [lr, pc])
+        self._frame_buf = ctypes.create_string_buffer(_FRAME.size)
         self._return_writes = RegisterBatch(self.uc, [*_FRAME_REGS, sp, arm.UC_ARM_REG_APSR_NZCV, pc])
         self._pc_reg = RegisterBatch(self.uc, [pc])
         self._primask_reg = RegisterBatch(self.uc, [primask])
@@ -304,11 +353,29 @@ class CortexM0:
         self._reset_private()
 
     # ------------------------------------------------------------------ memory
-    def map(self, base: int, size: int, data: bytes = b"") -> None:
-        """Map RAM-backed memory (1 KB multiples) holding `data` at reset, zeros after it."""
-        self.uc.mem_map(base, size, UC_PROT_ALL)
-        self._regions.append((base, size, bytes(data)))
-        self.uc.mem_write(base, bytes(data))
+    def map(self, base: int, size: int, data: bytes = b"", *, fill: int = 0, read_only: bool = False) -> None:
+        """Map memory (1 KB multiples) holding `data` at reset, `fill` bytes after it.
+
+        `read_only` memory (flash) ignores the core's plain stores, as the chip's flash does
+        outside its programming sequence; each is counted in `ignored_stores`. The engine
+        enforces it (the page is mapped without write permission), so no hook runs for the
+        loads and fetches.
+        """
+        self.uc.mem_map(base, size, UC_PROT_READ | UC_PROT_EXEC if read_only else UC_PROT_ALL)
+        image = bytes(data).ljust(size, bytes([fill]))
+        self._regions.append((base, size, image))
+        self.uc.mem_write(base, image)
+        if read_only:
+            self.uc.hook_add(UC_HOOK_MEM_WRITE_PROT, self._ignored_store, begin=base, end=base + size - 1)
+        if self.check_alignment:
+            self._alignment.append(Unaligned(self.uc, base, base + size - 1))
+
+    def _ignored_store(self, uc: Uc, access: int, address: int, size: int, value: int, data: object) -> bool:
+        """A store to read-only memory: ignored (the engine then goes on with the next instruction)."""
+        self.ignored_stores.append((address, size))
+        del self.ignored_stores[:-16]
+        self.ignored_store_count += 1
+        return True
 
     def map_registers(
         self,
@@ -325,14 +392,71 @@ class CortexM0:
         """
         regs = Registers(base, size, reset or {}, words=words, clocked=clocked)
         regs.on_bad = self._bad_access
-        self.uc.mmio_map(base, size, regs.mmio_read, None, regs.mmio_write, None)
+        self._mmio_map(regs)
         for page in range(base >> 10, (base + size) >> 10):
             self._registers[page] = regs
         return regs
 
+    def _mmio_map(self, regs: Registers) -> None:
+        """Serve a register window to unicorn with callbacks of our own.
+
+        The binding's `mmio_map` wraps each callback in two Python layers (an exception guard
+        and an adapter), a third of what a register access costs; here an exception is caught
+        once, kept, and raised after the slice (`step`), as the binding does.
+        """
+        uc = self.uc
+
+        def read(handle: object, offset: int, size: int, data: object) -> int:
+            try:
+                return regs.mmio_read(uc, offset, size, None)
+            except BaseException as exc:
+                self._hook_error = self._hook_error or exc
+                uc.emu_stop()
+                return 0
+
+        def write(handle: object, offset: int, size: int, value: int, data: object) -> None:
+            try:
+                regs.mmio_write(uc, offset, size, value, None)
+            except BaseException as exc:
+                self._hook_error = self._hook_error or exc
+                uc.emu_stop()
+
+        callbacks = (_MMIO_READ(read), _MMIO_WRITE(write))
+        self._mmio_callbacks.append(callbacks)  # kept alive as long as the engine
+        status = _uclib.uc_mmio_map(uc._uch, regs.base, regs.size, callbacks[0], 0, callbacks[1], 0)
+        if status:
+            raise UcError(status)
+
+    def _raw_hook(self, kind: int, callback: object) -> None:
+        """A hook called by the engine without the binding's wrappers (see `_mmio_map`)."""
+        handle = _uc_hook_h()
+        self._mmio_callbacks.append((callback, handle))
+        status = _uclib.uc_hook_add(
+            self.uc._uch,
+            ctypes.byref(handle),
+            kind,
+            callback,
+            ctypes.c_void_p(0),
+            ctypes.c_uint64(1),
+            ctypes.c_uint64(0),
+        )
+        if status:
+            raise UcError(status)
+
+    def _raw_interrupt(self, handle: object, intno: int, data: object) -> None:
+        try:
+            self._interrupt_hook(self.uc, intno, None)
+        except BaseException as exc:
+            self._hook_error = self._hook_error or exc
+            self.uc.emu_stop()
+
     def _bad_access(self, address: int, what: str) -> None:
-        """An access to a register offset nobody models: stop the slice, then a HardFault."""
-        self._trap = self._trap or f"{what} of unmodelled register {address:#010x}"
+        """An access to a register offset nobody models (or unaligned): stop the slice, then a
+        HardFault."""
+        if what.startswith("unaligned"):
+            self._trap = self._trap or f"{what} at register {address:#010x}"
+        else:
+            self._trap = self._trap or f"{what} of unmodelled register {address:#010x}"
         self.uc.emu_stop()
 
     def on_read(self, begin: int, end: int, fn: ReadHook) -> None:
@@ -369,7 +493,7 @@ class CortexM0:
         """Place an image in mapped memory, and make it part of what a reset restores."""
         for i, (base, size, init) in enumerate(self._regions):
             if base <= address and address + len(data) <= base + size:
-                image = bytearray(init.ljust(size, b"\x00"))
+                image = bytearray(init)
                 image[address - base : address - base + len(data)] = data
                 self._regions[i] = (base, size, bytes(image))
                 self.uc.mem_write(address, data)
@@ -380,9 +504,9 @@ class CortexM0:
     def reset(self, *, keep: tuple[int, ...] = ()) -> None:
         """Reset: memory regions back to their reset image (except bases in `keep`, e.g. SRAM),
         SP and PC from the vector table at 0 (the boot alias of flash)."""
-        for base, size, init in self._regions:
+        for base, _size, init in self._regions:
             if base not in keep:
-                self.uc.mem_write(base, init.ljust(size, b"\x00"))
+                self.uc.mem_write(base, init)
         for regs in set(self._registers.values()):
             regs.reset()
         self._reset_private()
@@ -395,6 +519,7 @@ class CortexM0:
         sp, pc = self.read32(self.boot_base), self.read32(self.boot_base + 4)
         self.uc.reg_write(arm.UC_ARM_REG_MSP, sp)
         self.uc.reg_write(arm.UC_ARM_REG_SP, sp)
+        self._state = None
         self._pc = pc & ~1
         if not pc & 1:
             self._fault(f"reset vector {pc:#010x} is not a Thumb address")
@@ -416,41 +541,80 @@ class CortexM0:
         self.vector_base = self.boot_base
 
     # ------------------------------------------------------------------ running
-    def step(self, limit_s: float) -> None:
-        """Run one slice, ending no later than emulated time `limit_s` (or the next SysTick).
+    def step(self, limit_s: float, *, run_s: float = MAX_SLICE_S) -> None:
+        """Run one slice, ending no later than emulated time `limit_s` (or the next SysTick),
+        and running instructions for `run_s` at most.
 
         Asleep (after WFI) or locked up, no instruction runs: time goes straight to that end.
         """
-        self._hclk = hclk = self._hclk_hz()  # clock changes take effect at the next slice
-        end = min(limit_s, self.time_s + MAX_SLICE_S)
-        if self._tick_next_s is not None:
-            end = min(end, self._tick_next_s)
-        if self.sleeping and self._wakes():
-            self.sleeping, self._slice = False, AWAKE_SLICE
-        if self.locked_up or self.sleeping:
-            self.time_s = max(self.time_s, end)
-            self._systick_advance()
+        if self._hclk_stale:  # clock changes take effect at the next slice
+            self._hclk, self._hclk_stale = self._hclk_hz(), False
+        hclk, now = self._hclk, self.time_s
+        end = limit_s if limit_s < now + MAX_SLICE_S else now + MAX_SLICE_S
+        tick = self._tick_next_s
+        if tick is not None and tick < end:
+            end = tick
+        if self.locked_up:
+            self._sleep_until(end)
             return
-        waiting = self._take_pending()
-        n = max(1, min(int((end - self.time_s) * hclk / self.cpi), self._slice))
-        if waiting:
-            n = min(n, MASKED_SLICE)
+        best = self._best_pending()
+        if self.sleeping:
+            if best is None or (self.active and best[0] >= self._current_priority()):
+                self._sleep_until(end)
+                return
+            self.sleeping, self._slice = False, AWAKE_SLICE
+        if now + run_s < end:
+            end = now + run_s
+        waiting = best is not None and self._take(best)
+        n = int((end - self.time_s) * hclk / self.cpi)
+        n = 1 if n < 1 or waiting else n if n < self._slice else self._slice
         self._trap = None
         try:
             # `until` = 0 never comes: the firmware runs from flash at 0x08000000.
             self.uc.emu_start(self._pc | 1, 0, 0, n)
         except UcError as exc:
             self._trap = self._trap or f"{exc}"
-        self._pc = self._pc_reg.read()[0]
+        if self._hook_error is not None:
+            error, self._hook_error = self._hook_error, None
+            raise error
+        for check in self._alignment:
+            if check.hits():
+                self._trap = self._trap or check.take()
+        # PC and what an exception entry stacks, in one call: a core that sleeps next keeps them
+        state = self._after_regs.read()
+        self._pc, self._state = state[0], state[1:]
         if self._trap is not None:
             self._fault(f"{self._trap} at pc {self._pc:#010x}")
         elif self._after_wfi():
             self.sleeping = True
-        else:
-            self._slice = min(2 * self._slice, 1 << 20)  # busy code: longer slices, fewer calls
+        elif self._slice < 1 << 20:
+            self._slice *= 2  # busy code: longer slices, fewer calls
         self.instructions += n
         self.time_s += n * self.cpi / hclk
-        self._systick_advance()
+        if self._countflag_read or (self._tick_next_s is not None and self.time_s >= self._tick_next_s):
+            self._systick_advance()
+
+    def clock_changed(self) -> None:
+        """The core clock may have changed: ask for it again before the next slice."""
+        self._hclk_stale = True
+
+    def _cpsie_next(self) -> bool:
+        """Step over a `cpsie i` at the PC here without a slice of its own (the caller clears
+        PRIMASK): an exception waits behind PRIMASK (the firmware's sleep loop wakes with it
+        set), and is taken right after it. False (nothing done) for any other instruction."""
+        known = self._cpsie_at.get(self._pc)
+        if known is None:
+            try:
+                known = int.from_bytes(self.uc.mem_read(self._pc, 2), "little") == _CPSIE_I
+            except UcError:
+                known = False
+            self._cpsie_at[self._pc] = known
+        if not known:
+            return False
+        self._pc += 2  # the next slice starts there (or the exception's frame returns there)
+        self.instructions += 1
+        self.time_s += self.cpi / self._hclk
+        return True
 
     def _after_wfi(self) -> bool:
         """The slice stopped right after a WFI (unicorn returns there); flash does not change,
@@ -464,13 +628,19 @@ class CortexM0:
             self._wfi_at[self._pc] = known
         return known
 
-    def _wakes(self) -> bool:
-        """A pending exception would preempt were PRIMASK clear: WFI returns."""
-        best = self._best_pending()
-        if best is None:
-            return False
-        current = min((self._priority(e) for e in self.active), default=_THREAD_PRIORITY)
-        return best[0] < current
+    def _sleep_until(self, end: float) -> None:
+        """No instruction runs (asleep or locked up): time goes straight to `end`."""
+        if end > self.time_s:
+            self.time_s = end
+        if self._countflag_read or (self._tick_next_s is not None and self.time_s >= self._tick_next_s):
+            self._systick_advance()
+
+    def _current_priority(self) -> int:
+        """The priority the core runs at: the most urgent active exception's, or Thread mode's."""
+        active = self.active
+        if not active:
+            return _THREAD_PRIORITY
+        return min(self._priority(e) for e in active)
 
     def pend(self, exception: int) -> None:
         """Make a system exception pending (SysTick, PendSV, HardFault...)."""
@@ -522,9 +692,14 @@ class CortexM0:
             for n, level in self.irq_lines.items():
                 if enabled >> n & 1 and level():
                     lines |= 1 << n
-        lines &= enabled
+            lines &= enabled
+        elif not self._pending:
+            return None
         if not lines and not self._pending:
             return None
+        if not self.active and not lines and len(self._pending) == 1:  # the usual case: one SysTick
+            (only,) = self._pending
+            return self._priority(only), only
         candidates = [*self._pending]
         while lines:
             low = lines & -lines  # one set bit at a time, lowest first
@@ -541,30 +716,39 @@ class CortexM0:
         is taken at that handler's return (the return hook calls this again), so need not be.
         """
         best = self._best_pending()
-        if best is None:
-            return False
-        if self._primask_reg.read()[0] & 1 and best[1] != EXC_HARDFAULT:
-            return True
-        current = min((self._priority(e) for e in self.active), default=_THREAD_PRIORITY)
-        if best[0] < current:
-            self._enter(best[1])
+        return best is not None and self._take(best)
+
+    def _take(self, best: tuple[int, int]) -> bool:
+        """`_take_pending` for the (priority, exception) `_best_pending` found."""
+        state = self._state or self._entry_regs.read()  # the frame, SP, xPSR and PRIMASK
+        if state[-1] & 1 and best[1] != EXC_HARDFAULT:
+            if not self._cpsie_next():
+                return True
+            state[-1] = 0  # `cpsie i` ran: the exception is taken right after it
+            if best[0] >= self._current_priority():
+                self._primask_reg.write((0,))
+                self._state = None
+                return False
+        if best[0] < self._current_priority():
+            self._enter(best[1], state)
         return False
 
-    def _enter(self, exc: int) -> None:
+    def _enter(self, exc: int, state: list[int] | None = None) -> None:
         uc = self.uc
-        *regs, sp, xpsr = self._entry_regs.read()
+        *regs, sp, xpsr, primask = self._entry_regs.read() if state is None else state
+        self._state = None
         xpsr = xpsr & 0xF0000000 | 1 << 24 | (self.active[-1] if self.active else 0)
         if sp & 4:
             sp -= 4
             xpsr |= 1 << 9
         sp -= _FRAME.size
         try:
-            uc.mem_write(sp, _FRAME.pack(*(v & 0xFFFFFFFF for v in regs), self._pc, xpsr))
+            uc.mem_write(sp, _FRAME.pack(*regs, self._pc, xpsr))
         except UcError:  # no RAM where SP points: the core cannot stack and locks up
             self.lock_up(f"lockup: exception {exc} cannot push its frame at sp {sp:#010x}")
             return
         lr = EXC_RETURN_HANDLER if self.active else EXC_RETURN_THREAD
-        self._entry_writes.write((sp, lr))
+        self._entry_writes.write((sp, lr, primask))
         self._pending.discard(exc)
         if exc >= IRQ0:
             self._nvic_pending &= ~(1 << (exc - IRQ0))
@@ -591,7 +775,7 @@ class CortexM0:
             self._trap = f"CPU exception {intno} ({_EXCP_NAMES.get(intno, 'other')})"
             uc.emu_stop()
             return
-        sp, address = self._return_reads.read()
+        sp, address, primask = self._return_reads.read()
         exc_return = address | 1
         expected = EXC_RETURN_HANDLER if len(self.active) > 1 else EXC_RETURN_THREAD
         if not self.active or exc_return != expected:
@@ -599,15 +783,38 @@ class CortexM0:
             self.locked_up = True
             uc.emu_stop()
             return
-        *regs, pc, xpsr = _FRAME.unpack(uc.mem_read(sp, _FRAME.size))
-        sp += _FRAME.size + (4 if xpsr & 1 << 9 else 0)
-        self.active.pop()
         self.time_s += ENTRY_CYCLES / self._hclk
+        returning = self.active.pop()
+        best = self._best_pending()
+        if best is not None and best[0] < self._current_priority() and not primask & 1:
+            # Tail-chaining: the frame stays on the stack, the next handler starts at once with
+            # the same EXC_RETURN (ARMv6-M skips the unstacking and stacking in between).
+            self.time_s -= ENTRY_CYCLES / self._hclk / 2  # the chain costs less than both
+            self._chain(best[1], exc_return)
+            return
+        status = _uclib.uc_mem_read(uc._uch, sp, self._frame_buf, _FRAME.size)
+        if status:
+            self.active.append(returning)
+            self._trap = f"exception return cannot read its frame at sp {sp:#010x}"
+            uc.emu_stop()
+            return
+        *regs, pc, xpsr = _FRAME.unpack(self._frame_buf.raw)
+        sp += _FRAME.size + (4 if xpsr & 1 << 9 else 0)
         self._return_writes.write((*regs, sp, xpsr & 0xF0000000, (pc & ~1) | 1))
         self._pc = pc & ~1
-        self._take_pending()  # tail-chain: writes LR and SP again and moves `_pc` to a vector
-        if self._pc != pc & ~1:
-            self._pc_reg.write((self._pc | 1,))
+
+    def _chain(self, exc: int, exc_return: int) -> None:
+        """Enter `exc` straight from the handler that just returned (its frame stays)."""
+        self._pending.discard(exc)
+        if exc >= IRQ0:
+            self._nvic_pending &= ~(1 << (exc - IRQ0))
+        self.active.append(exc)
+        self.exceptions_taken += 1
+        vector = self._vector(exc)
+        self._pc = vector & ~1
+        self._chain_writes.write((exc_return, vector | 1))
+        if not vector & 1:
+            self._fault(f"vector {exc} ({vector:#010x}) is not a Thumb address")
 
     # ------------------------------------------------------------------ SysTick
     def _systick_period_s(self, csr: int | None = None) -> float:
