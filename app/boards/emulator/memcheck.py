@@ -4,7 +4,8 @@ C compiler and installed as a unicorn memory hook.
 Unicorn does not fault an unaligned halfword or word access on the M0 (QEMU 5 checks alignment
 only for exclusive accesses); ARMv6-M HardFaults on every one. A hook in Python would run on
 every load and store and halve the emulator's speed (measured: 4.4 -> 2.0 emulated s per CPU s
-at 50 Hz SET_TARGETS), so the check is a few lines of C, compiled into a cache directory keyed by
+at 50 Hz SET_TARGETS), so the check is a few lines of C, compiled into the user's own cache folder
+(`$XDG_CACHE_HOME/antleg`, never a shared one: a library loaded from it runs as the user), keyed by
 the source's hash. Without a C compiler the same check runs in Python, at that cost.
 """
 
@@ -16,8 +17,8 @@ import functools
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
-import tempfile
 from pathlib import Path
 
 from unicorn import UC_HOOK_MEM_READ, UC_HOOK_MEM_WRITE, UC_MEM_WRITE, Uc, UcError
@@ -40,18 +41,40 @@ class _State(ctypes.Structure):
     ]
 
 
+def _ours(path: Path) -> bool:
+    """True if `path` exists, is ours and no one else may write it (a library we load runs as us)."""
+    try:
+        st = path.lstat()
+    except OSError:
+        return False
+    kind_ok = stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode)
+    return kind_ok and st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+
+
+def _cache_dir() -> Path | None:
+    """The user's own cache folder for the built check (never a shared one such as /tmp), or None."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    cache = Path(base) / "antleg"
+    try:
+        cache.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return cache if _ours(cache) else None
+
+
 @functools.cache
 def _library() -> ctypes.CDLL | None:
     """memcheck.c as a shared library (built on first use), or None without a C compiler."""
     source = SOURCE.read_bytes()
     digest = hashlib.sha256(source).hexdigest()[:16]
-    cache = Path(os.environ.get("XDG_CACHE_HOME", Path(tempfile.gettempdir()))) / "antleg"
+    cache = _cache_dir()
+    if cache is None:
+        return None
     lib = cache / f"memcheck-{digest}.so"
-    if not lib.is_file():
+    if not _ours(lib):
         cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
         if cc is None:
             return None
-        cache.mkdir(parents=True, exist_ok=True)
         tmp = lib.with_name(f"{lib.name}.{os.getpid()}.tmp")
         flags = ["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC"]
         result = subprocess.run([cc, *flags, str(SOURCE), "-o", str(tmp)], capture_output=True, text=True)
