@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "bench": "benchmarks (one core): IK, drag, the page's feel, workspace, serial bridge, body, emulator, "
     "hexapod, its page, physics, flight log",
     "hexapod": "the six-legged robot: its viewer, gait checks, playback and description",
+    "study": "many points of the workspace, foot force, gait check and physics, on a Dask cluster (Parquet)",
     "log": "summarise a flight log (--log FILE.mcap), as text, JSON or one topic as CSV",
 }
 """Subcommand names and their one-line help, in the order `antleg --help` lists them; each is

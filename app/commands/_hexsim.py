@@ -22,7 +22,7 @@ from app.flightlog.messages import quaternion_xyzw
 from app.hexapod.robot import Robot
 from app.hexapod.settings import Walk
 from app.physics.export import write_sim_csv
-from app.physics.mjcf import ModelOptions
+from app.physics.mjcf import TORQUE_SCALE_RANGE, ModelOptions
 from app.physics.sim import SimulationDiverged
 from app.physics.sweep import SWEEP_STEPS, SweepResult, body_mass_limit, torque_limit, with_body_mass
 from app.physics.walk import MAX_CYCLES, Figures, Run, check_size, figures
@@ -32,7 +32,6 @@ __all__ = ["DT_RANGE_S", "add_arguments", "run"]
 
 DT_RANGE_S = (1e-5, 0.002)
 """The physics timesteps `--dt` takes (s)."""
-TORQUE_SCALE_RANGE = (0.01, 100.0)
 SWEEPS = ("body-mass", "torque")
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "default_robot_path",
     "load_robot",
     "parse_robot",
+    "with_leg",
     "with_leg_file",
 ]
 
@@ -294,6 +295,15 @@ def with_leg_file(spec: RobotFile, path: str | Path) -> RobotFile:
         leg = load_leg(path)
     except LegFileError as exc:
         raise RobotFileError(f"--leg: {exc}") from None
+    return with_leg(spec, leg)
+
+
+def with_leg(spec: RobotFile, leg: LegFile) -> RobotFile:
+    """The same robot with every leg built from the leg file `leg` (already parsed).
+
+    Raises:
+        RobotFileError: the leg's channels no longer fit the boards.
+    """
     spec = msgspec.structs.replace(spec, legs=(leg,) * 6)
     _check_boards(spec)
     return spec

@@ -44,9 +44,11 @@ __all__ = [
     "BELLY",
     "FOOT_RADIUS",
     "FRICTION",
+    "FRICTION_RANGE",
     "LOOP_SOLIMP",
     "LOOP_SOLREF",
     "SHAFT_ARMATURE",
+    "TORQUE_SCALE_RANGE",
     "ModelOptions",
     "mjcf_text",
     "name_of",
@@ -76,6 +78,10 @@ FOOT_RADIUS = 0.001
 """The foot's contact sphere (m), centred on the foot point."""
 FRICTION = 1.0
 """Sliding friction of foot and ground (μ ≈ 1: a rubber-tipped foot on a table)."""
+FRICTION_RANGE = (0.05, 5.0)
+"""The sliding friction a model may take: from wet ice to a sticky rubber pad."""
+TORQUE_SCALE_RANGE = (0.01, 100.0)
+"""The factors `ModelOptions.torque_scale` may take."""
 BELLY = "belly"
 """The body's contact box: touching the ground with it is a fall."""
 
@@ -90,6 +96,17 @@ class ModelOptions:
     gravity: bool = True
     torque_scale: float = 1.0
     """Multiplies every servo's `torque_nm` (the torque sweep)."""
+    friction: float = FRICTION
+    """Sliding friction of foot and ground."""
+
+    def check(self) -> None:
+        """Raises ValueError (one line) for a torque scale or a friction outside its range."""
+        for key, value, (lo, hi) in (
+            ("torque_scale", self.torque_scale, TORQUE_SCALE_RANGE),
+            ("friction", self.friction, FRICTION_RANGE),
+        ):
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"`{key}` must be a finite number within {lo:g}..{hi:g}, got {value}")
 
 
 def name_of(k: int, link: str) -> str:
@@ -121,7 +138,7 @@ def mjcf_text(robot: Robot, options: ModelOptions | None = None) -> str:
         "geom",
         contype="0",
         conaffinity="1",
-        friction=f"{FRICTION:g} 0.005 0.0001",
+        friction=f"{opt.friction:g} 0.005 0.0001",
         solref=_nums(CONTACT_SOLREF),
         solimp=_nums(CONTACT_SOLIMP),
     )

@@ -1,0 +1,1 @@
+"""Studies: many points of the existing computations, on a Dask cluster."""
