@@ -156,8 +156,18 @@ def _first_line(exc: BaseException) -> str:
     return text[:200]
 
 
-def run(plan: Plan, store: Store, client: Any, *, progress: Progress | None = None) -> Report:
-    """Run the points of `plan` not yet in `store` on `client`'s cluster, writing each batch."""
+def run(
+    plan: Plan,
+    store: Store,
+    client: Any,
+    *,
+    progress: Progress | None = None,
+    function: Callable[[Task], dict[str, Any]] = run_point,
+) -> Report:
+    """Run the points of `plan` not yet in `store` on `client`'s cluster, writing each batch.
+
+    `function` measures one point (`run_point`; a test gives one that kills its worker).
+    """
     start = time.perf_counter()
     done = store.done()
     todo = [t for t in plan.tasks if t.key not in done]
@@ -168,7 +178,7 @@ def run(plan: Plan, store: Store, client: Any, *, progress: Progress | None = No
     if progress:
         progress(0, len(todo))
     if todo:
-        futures = client.map(run_point, todo, retries=RETRIES, pure=False)
+        futures = client.map(function, todo, retries=RETRIES, pure=False)
         task_of = {f.key: t for f, t in zip(futures, todo, strict=True)}
         for batch in as_completed(futures, with_results=False).batches():
             rows = []
