@@ -25,7 +25,7 @@ from app.physics.export import write_sim_csv
 from app.physics.mjcf import TORQUE_SCALE_RANGE, ModelOptions
 from app.physics.sim import SimulationDiverged
 from app.physics.sweep import SWEEP_STEPS, SweepResult, body_mass_limit, torque_limit, with_body_mass
-from app.physics.walk import MAX_CYCLES, Figures, Run, check_size, figures
+from app.physics.walk import MAX_CYCLES, STILL_M, Figures, Run, check_size, figures
 from app.textfile import shown
 
 __all__ = ["DT_RANGE_S", "add_arguments", "run"]
@@ -213,12 +213,30 @@ def _text(name: str, f: Figures) -> str:
         else ("walks" if d["walks"] else "falls short")
     )
     half = d["half_step"]
+    converged = "converged" if d["converged"] else "NOT converged"
+    moves = f.run.commanded_travel_m > STILL_M
+    travel = (
+        f"  travel           {d['travel_mm']:.1f} of {d['commanded_travel_mm']:.1f} mm "
+        f"= {d['travel_ratio']:.1%}, {d['lateral_mm']:+.1f} mm to its left"
+        f" (dt/2: {half['travel_mm']:.1f} mm; {converged})"
+        if moves
+        else f"  travel           none commanded; moved {d['travel_mm']:+.1f} mm, "
+        f"{d['lateral_mm']:+.1f} mm left"
+    )
+    turn = (
+        [
+            f"  turn             {d['yaw_deg']:.1f} of {d['commanded_yaw_deg']:.1f} deg "
+            f"= {d['yaw_ratio']:.1%}"
+            + ("" if moves else f" (dt/2: {half['yaw_deg']:.1f} deg; {converged})")
+        ]
+        if math.isfinite(d["yaw_ratio"])
+        else []
+    )
     return "\n".join(
         [
             f"\n{name}:",
-            f"  travel           {d['travel_mm']:.1f} of {d['commanded_travel_mm']:.1f} mm "
-            f"= {d['travel_ratio']:.1%}"
-            f" (dt/2: {half['travel_mm']:.1f} mm; {'converged' if d['converged'] else 'NOT converged'})",
+            travel,
+            *turn,
             f"  body height      mean {d['body_height_mean_mm']:.2f} mm, "
             f"lowest {d['body_height_min_mm']:.2f} mm",
             f"  attitude         roll up to {d['max_roll_deg']:.2f} deg, "

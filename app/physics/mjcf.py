@@ -47,6 +47,7 @@ __all__ = [
     "FRICTION_RANGE",
     "LOOP_SOLIMP",
     "LOOP_SOLREF",
+    "MIN_BODY_MASS_KG",
     "SHAFT_ARMATURE",
     "TORQUE_SCALE_RANGE",
     "ModelOptions",
@@ -82,6 +83,8 @@ FRICTION_RANGE = (0.05, 5.0)
 """The sliding friction a model may take: from wet ice to a sticky rubber pad."""
 TORQUE_SCALE_RANGE = (0.01, 100.0)
 """The factors `ModelOptions.torque_scale` may take."""
+MIN_BODY_MASS_KG = 1e-6
+"""The lightest body the model holds (1 mg): a lighter one (0 g, legs only) is simulated at this."""
 BELLY = "belly"
 """The body's contact box: touching the ground with it is a fall."""
 
@@ -151,7 +154,10 @@ def mjcf_text(robot: Robot, options: ModelOptions | None = None) -> str:
     body = ET.SubElement(world, "body", name=ROOT_LINK, pos=_nums((0.0, 0.0, robot.height + FOOT_RADIUS)))
     ET.SubElement(body, "freejoint", name=ROOT_LINK)
     centre, size = _belly(robot)
-    _inertial(body, robot.body_mass_kg, robot.body_com, _box_inertia(robot.body_mass_kg, size))
+    # A body of 0 g (the robot file allows it: legs only) would be a free body without inertia,
+    # which MuJoCo refuses; MIN_BODY_MASS_KG stands in for it, 1e-5 of the legs' own mass.
+    mass = max(robot.body_mass_kg, MIN_BODY_MASS_KG)
+    _inertial(body, mass, robot.body_com, _box_inertia(mass, size))
     ET.SubElement(body, "geom", name=BELLY, type="box", pos=_nums(centre), size=_nums(size / 2), mass="0")
     equality = ET.SubElement(root, "equality")
     actuators = ET.SubElement(root, "actuator")

@@ -98,6 +98,11 @@ class Simulator:
         base = {self._body} | {_id(m, obj.mjOBJ_BODY, name_of(k, ROOT_LINK)) for k in range(6)}
         self._belly_geoms = np.array([g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in base])
         self.limit = np.abs(m.actuator_forcerange[:, 1]).reshape(6, 4).copy()
+        self._saturation_force = SATURATED * self.limit.reshape(24)
+        self.steps = 0
+        """Physics steps since release."""
+        self.saturated_steps = 0
+        """Physics steps since release after which any servo gave its full torque."""
         rng = np.random.default_rng(seed)
         deadband = np.array([[leg.spec.servo.deadband_us] * 4 for leg in robot.legs])
         offset = rng.uniform(-1.0, 1.0, (6, 4)) * deadband if seed else None
@@ -146,13 +151,20 @@ class Simulator:
         m, d = self.model, self.data
         h = m.opt.timestep
         servos = self.servos
+        force = d.actuator_force
+        limit = self._saturation_force
         left = max(1, round(dt / h))
         while left > 0 and not servos.still:
             d.ctrl[:] = servos.advance(h).reshape(24)
             mujoco.mj_step(m, d)
+            self.saturated_steps += bool((np.abs(force) >= limit).any())
             left -= 1
-        if left > 0:  # the set points have arrived: the rest of the tick in one call
-            mujoco.mj_step(m, d, nstep=left)
+        # The set points have arrived: the rest of the tick with the controls held, each step
+        # still counted (saturation is a share of physics steps, not of ticks).
+        for _ in range(left):
+            mujoco.mj_step(m, d)
+            self.saturated_steps += bool((np.abs(force) >= limit).any())
+        self.steps += max(1, round(dt / h))
         # MuJoCo resets a state whose accelerations blow up and counts a warning.
         bad = (
             mujoco.mjtWarning.mjWARN_BADQACC,

@@ -4,7 +4,9 @@
 servos as the boards' pulses would (`app.physics.servo`), and the physics steps until the next
 tick. The figures compare the simulated body with the commanded one:
 
-- travel along the commanded direction, against the commanded travel (`travel_ratio`);
+- travel along the commanded direction, against the commanded travel (`travel_ratio`), and
+  across it (`lateral_m`); the body's turn against the commanded one (`yaw_ratio`: a turn on
+  the spot is judged by it);
 - body height (mean and lowest), the largest roll and pitch;
 - `saturated_fraction`: the share of physics steps with any servo at its torque limit;
 - `stance_slip_mm`: the farthest a foot slides while it is meant to stand;
@@ -47,6 +49,7 @@ __all__ = [
     "MAX_CYCLES",
     "MAX_SIM_S",
     "MAX_STEPS",
+    "STILL_M",
     "Figures",
     "Run",
     "Sample",
@@ -69,6 +72,10 @@ MAX_STEPS = 400_000
 """The most physics steps one run takes (a minute or two of CPU; the dt/2 run takes twice as many)."""
 TICK_RATE_HZ = 50.0
 """Walker ticks per second: the rate at which `antleg hexapod play` sends frames to the boards."""
+STILL_M = 1e-4
+"""A walk commanded to travel less than this (m) is a turn on the spot (or standing)."""
+TURNING = math.radians(0.5)
+"""A commanded turn smaller than this (rad) is no turn."""
 LOADED_N = 0.01
 """A foot carrying more than this (N) is part of the support polygon."""
 
@@ -109,6 +116,12 @@ class Run:
     samples: tuple[Sample, ...]
     commanded_travel_m: float
     travel_m: float
+    lateral_m: float
+    """Travel across the commanded direction (m, to its left): a straight walk's sideways drift."""
+    commanded_yaw: float
+    """The commanded turn over the walk (rad, counter-clockwise, unwrapped)."""
+    yaw: float
+    """The simulated body's turn over the walk (rad, unwrapped)."""
     body_height_mean_m: float
     body_height_min_m: float
     max_roll: float
@@ -130,9 +143,20 @@ class Run:
         return self.travel_m / self.commanded_travel_m if self.commanded_travel_m > 0 else math.nan
 
     @property
+    def yaw_ratio(self) -> float:
+        """Turn over commanded turn (NaN when no turn was commanded)."""
+        return self.yaw / self.commanded_yaw if abs(self.commanded_yaw) > TURNING else math.nan
+
+    @property
+    def progress_ratio(self) -> float:
+        """What `walks` judges: the travel ratio, or for a turn on the spot the yaw ratio."""
+        return self.travel_ratio if self.commanded_travel_m > STILL_M else self.yaw_ratio
+
+    @property
     def walks(self) -> bool:
-        """Covers at least 90 % of the commanded travel and does not fall."""
-        return not self.fell and self.travel_ratio >= 0.9
+        """Covers at least 90 % of the commanded travel (a turn on the spot: of the commanded turn)
+        and does not fall."""
+        return not self.fell and self.progress_ratio >= 0.9
 
     @property
     def realtime_factor(self) -> float:
@@ -149,10 +173,13 @@ class Figures:
 
     @property
     def converged(self) -> bool:
-        """Travel and mean height at dt and dt/2 agree within `CONVERGED`."""
-        return _close(self.run.travel_m, self.half.travel_m) and _close(
-            self.run.body_height_mean_m, self.half.body_height_mean_m
+        """Travel (a turn on the spot: the turn) and mean height at dt and dt/2 agree within `CONVERGED`."""
+        moved = (
+            _close(self.run.travel_m, self.half.travel_m)
+            if self.run.commanded_travel_m > STILL_M
+            else _close(self.run.yaw, self.half.yaw)
         )
+        return moved and _close(self.run.body_height_mean_m, self.half.body_height_mean_m)
 
     def to_dict(self) -> dict:
         """The figures in people's units, JSON-ready."""
@@ -161,6 +188,7 @@ class Figures:
             "dt_s": self.half.dt_s,
             "travel_mm": self.half.travel_m * 1e3,
             "travel_ratio": self.half.travel_ratio,
+            "yaw_deg": math.degrees(self.half.yaw),
             "body_height_mean_mm": self.half.body_height_mean_m * 1e3,
             "body_height_min_mm": self.half.body_height_min_m * 1e3,
             "loop_gap_mm": self.half.loop_gap_m * 1e3,
@@ -177,6 +205,10 @@ def run_dict(r: Run) -> dict:
         "commanded_travel_mm": r.commanded_travel_m * 1e3,
         "travel_mm": r.travel_m * 1e3,
         "travel_ratio": r.travel_ratio,
+        "lateral_mm": r.lateral_m * 1e3,
+        "commanded_yaw_deg": math.degrees(r.commanded_yaw),
+        "yaw_deg": math.degrees(r.yaw),
+        "yaw_ratio": r.yaw_ratio,
         "body_height_mean_mm": r.body_height_mean_m * 1e3,
         "body_height_min_mm": r.body_height_min_m * 1e3,
         "max_roll_deg": math.degrees(r.max_roll),
@@ -247,8 +279,6 @@ def simulate(
     start = walker.body_pose()
     direction = _direction(walker)
     samples: list[Sample] = []
-    saturated_steps = 0
-    steps = 0
     fell_t: float | None = None
     reason = ""
     wall = time.perf_counter()
@@ -257,9 +287,7 @@ def simulate(
         if tick.fault:
             break
         sim.drive(tick.solution.inputs, dt)
-        steps += 1
         sat = sim.saturated()
-        saturated_steps += int(sat.any())
         pose = sim.body_pose()
         feet = sim.feet()
         forces = sim.foot_forces()
@@ -294,17 +322,21 @@ def simulate(
     end = last.commanded
     commanded = float(np.hypot(end.x - start.x, end.y - start.y))
     moved = np.array([last.pose.x - start.x, last.pose.y - start.y])
+    left = np.array([-direction[1], direction[0]])
     return Run(
         gait=gait.name,
         dt_s=opt.timestep_s,
         samples=tuple(samples),
         commanded_travel_m=commanded,
         travel_m=float(moved @ direction),
+        lateral_m=float(moved @ left),
+        commanded_yaw=_turn([start.yaw, *(s.commanded.yaw for s in samples)]),
+        yaw=_turn([0.0, *(s.pose.yaw for s in samples)]),
         body_height_mean_m=float(heights.mean()),
         body_height_min_m=float(heights.min()),
         max_roll=max(abs(s.pose.roll) for s in samples),
         max_pitch=max(abs(s.pose.pitch) for s in samples),
-        saturated_fraction=saturated_steps / steps,
+        saturated_fraction=sim.saturated_steps / sim.steps if sim.steps else 0.0,
         stance_slip_m=stance_slip(samples),
         loop_gap_m=sim.max_gap,
         fell=fell_t is not None,
@@ -388,6 +420,11 @@ def _fall(sim: Simulator, pose: BodyPose) -> str:
         roll, pitch = math.degrees(pose.roll), math.degrees(pose.pitch)
         return f"tipped over (roll {roll:.0f} deg, pitch {pitch:.0f} deg)"
     return ""
+
+
+def _turn(yaws: list[float]) -> float:
+    """The total turn (rad) of a sequence of yaw angles, unwrapped across ±π."""
+    return float(np.unwrap(np.asarray(yaws, dtype=float))[-1] - yaws[0])
 
 
 def _direction(walker: Walker) -> Array:

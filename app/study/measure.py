@@ -63,6 +63,8 @@ METRICS: dict[str, dict[str, pa.DataType]] = {
     "sim": {
         "sim.travel_ratio": pa.float64(),
         "sim.travel_mm": pa.float64(),
+        "sim.lateral_mm": pa.float64(),
+        "sim.yaw_ratio": pa.float64(),
         "sim.speed_mm_s": pa.float64(),
         "sim.walks": pa.bool_(),
         "sim.fell": pa.bool_(),
@@ -160,6 +162,8 @@ def _measure(task: Task) -> dict[str, Any]:
             {
                 "sim.travel_ratio": run.travel_ratio,
                 "sim.travel_mm": run.travel_m * 1e3,
+                "sim.lateral_mm": run.lateral_m * 1e3,
+                "sim.yaw_ratio": run.yaw_ratio,
                 "sim.speed_mm_s": run.travel_m / run.sim_s * 1e3 if run.sim_s > 0 else math.nan,
                 "sim.walks": run.walks,
                 "sim.fell": run.fell,

@@ -1,0 +1,76 @@
+"""What `hexapod sim` reports means what it says: saturation per physics step, turns, light bodies."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+
+import mujoco
+import numpy as np
+
+from app.cli import main
+from app.hexapod.gait import GAITS
+from app.hexapod.robot import Robot
+from app.hexapod.settings import apply_settings
+from app.physics import walk as walk_module
+from app.physics.sim import SATURATED
+from app.physics.walk import simulate
+
+
+def _run(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_saturated_fraction_is_the_share_of_physics_steps(monkeypatch):
+    counted = {"steps": 0, "saturated": 0}
+
+    class Counted(walk_module.Simulator):
+        def drive(self, inputs, dt):
+            if not counted["steps"]:  # from the first tick on (not the assembly)
+                limit = SATURATED * self.limit.reshape(24)
+
+                def control(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+                    # Inside every mj_step, before the new forces: it sees the forces of the
+                    # step before, so the count lags the walk by one step.
+                    counted["steps"] += 1
+                    counted["saturated"] += bool((np.abs(data.actuator_force) >= limit).any())
+
+                mujoco.set_mjcb_control(control)
+            super().drive(inputs, dt)
+
+    monkeypatch.setattr(walk_module, "Simulator", Counted)
+    try:
+        run = simulate(Robot.default(), GAITS["tripod"], cycles=1.0)
+    finally:
+        mujoco.set_mjcb_control(None)
+    steps = counted["steps"]
+    assert steps == round(run.sim_s / 0.0005)
+    # The per-step share, within the one step the callback lags; a per-tick sample differs by far more.
+    assert abs(run.saturated_fraction - counted["saturated"] / steps) <= 2.0 / steps
+    ticks = np.mean([s.saturated.any() for s in run.samples])
+    assert abs(run.saturated_fraction - ticks) > 0.02
+
+
+def test_a_turn_on_the_spot_is_measured():
+    robot = Robot.default()
+    walk = apply_settings(robot, GAITS["tripod"], {"yaw_rate_deg_s": 20.0})
+    run = simulate(robot, walk.gait, velocity=walk.velocity, offset=walk.offset, cycles=1.0)
+    assert run.commanded_travel_m < 1e-4 and run.commanded_yaw > 0.1
+    assert 0.8 < run.yaw_ratio < 1.2 and run.walks
+    code, out, _ = _run(["hexapod", "sim", "--gait", "tripod", "--cycles", "1", "--set", "yaw_rate_deg_s=20"])
+    assert code == 0 and "nan" not in out and "turn" in out
+    code, out, _ = _run(["hexapod", "sim", "--gait", "tripod", "--cycles", "0.5", "--set", "vy_mm_s=10",
+                         "--json"])  # fmt: skip
+    tripod = json.loads(out)["gaits"]["tripod"]
+    assert abs(tripod["lateral_mm"]) < 0.2 * tripod["travel_mm"]  # walking left, measured along left
+
+
+def test_a_body_of_zero_grams_is_simulated():
+    argv = ["hexapod", "sim", "--gait", "tripod", "--cycles", "0.5", "--body-mass", "0", "--json"]
+    code, out, err = _run(argv)
+    assert code == 0, err
+    assert json.loads(out)["body_mass_g"] == 0.0 and json.loads(out)["gaits"]["tripod"]["walks"]
