@@ -1009,7 +1009,8 @@ def bad_sim(draw: st.DrawFn) -> tuple[list[str], str | None]:
         st.one_of(
             NON_FINITE,
             NOT_A_NUMBER,
-            st.floats(max_value=lo, exclude_max=kind != "body-mass", allow_nan=False).map(repr),
+            # 0 g is a body the robot file allows, and the physics simulates it (legs only).
+            st.floats(max_value=lo, exclude_max=True, allow_nan=False).map(repr),
             st.floats(min_value=hi, exclude_min=True, allow_nan=False).map(repr),
         )
     )

@@ -15,6 +15,7 @@ from app.hexapod.robot import Robot
 from app.hexapod.settings import apply_settings
 from app.physics import walk as walk_module
 from app.physics.sim import SATURATED
+from app.physics.sweep import body_mass_limit
 from app.physics.walk import simulate
 
 
@@ -74,3 +75,33 @@ def test_a_body_of_zero_grams_is_simulated():
     code, out, err = _run(argv)
     assert code == 0, err
     assert json.loads(out)["body_mass_g"] == 0.0 and json.loads(out)["gaits"]["tripod"]["walks"]
+
+
+def test_a_walk_is_given_over_seeds():
+    argv = ["hexapod", "sim", "--gait", "tripod", "--cycles", "0.5", "--seed", "4", "--seeds", "3", "--json"]
+    code, out, err = _run(argv)
+    assert code == 0, err
+    record = json.loads(out)
+    tripod = record["gaits"]["tripod"]
+    over = tripod["over_seeds"]
+    assert record["seeds"] == over["seeds"] == [4, 5, 6] and over["of"] == 3
+    ratios = over["progress_ratio"]["values"]
+    assert round(ratios[0], 4) == tripod["travel_ratio"]  # the first seed: the run described above
+    # Another seed's figure is that seed's own walk.
+    own = simulate(Robot.default(), GAITS["tripod"], cycles=0.5, seed=6).travel_ratio
+    assert abs(ratios[2] - own) < 1e-9
+    assert over["progress_ratio"]["min"] == min(ratios)
+    assert abs(over["progress_ratio"]["spread"] - (max(ratios) - min(ratios))) < 2e-4
+    assert over["walks_on"] == sum(r >= 0.9 for r in ratios)  # none fell at this light body
+    code, out, _ = _run(argv[:-1])
+    assert "over 3 seeds" in out and "walks on" in out
+
+
+def test_a_limit_is_a_bracket_over_seeds():
+    result = body_mass_limit(Robot.default(), GAITS["tripod"], steps=1, seeds=(0, 1))
+    assert result.seeds == (0, 1) and result.runs == 6  # both ends and one midpoint, on two seeds each
+    assert result.walks_at is not None and result.fails_at is not None
+    assert result.walks_on_at_fail is not None and result.walks_on_at_fail < 2
+    text = result.text()
+    head = f"walks at {result.walks_at:.3g} g on 2 of 2 seeds, fails at {result.fails_at:.3g}"
+    assert text.startswith(head)

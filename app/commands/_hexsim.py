@@ -1,12 +1,15 @@
 """`antleg hexapod sim`: walk the gaits in MuJoCo and print what the physics says.
 
-    antleg hexapod sim [--gait G] [--cycles N] [--dt S] [--seed N] [--body-mass G]
+    antleg hexapod sim [--gait G] [--cycles N] [--dt S] [--seed N] [--seeds K] [--body-mass G]
                        [--torque-scale K] [--set NAME=VALUE] [--json]
                        [--sweep body-mass|torque] [--export FILE.csv] [--record FILE.viser]
 
 Every gait (or the one named) is walked from standing at dt and at dt/2; each result carries
-the loop gap and whether the two steps agree (`converged`). `--sweep` bisects the heaviest
-body each gait carries walking, or the weakest servo that walks the robot. Bad input, a walk
+the loop gap and whether the two steps agree (`converged`). Each gait is walked again on
+`--seeds` seeds in all (default 3: seed, seed + 1, …; each servo rests elsewhere in its dead
+band) and the figures given over them: mean, lowest, spread, and on how many it walks.
+`--sweep` bisects the heaviest body each gait carries walking on every seed, or the weakest
+servo that walks the robot, and gives the bracket with how many seeds walk at each end. Bad input, a walk
 past the caps, or a simulation whose state turns non-finite: one line, exit status 2.
 """
 
@@ -25,7 +28,7 @@ from app.physics.export import write_sim_csv
 from app.physics.mjcf import TORQUE_SCALE_RANGE, ModelOptions
 from app.physics.sim import SimulationDiverged
 from app.physics.sweep import SWEEP_STEPS, SweepResult, body_mass_limit, torque_limit, with_body_mass
-from app.physics.walk import MAX_CYCLES, STILL_M, Figures, Run, check_size, figures
+from app.physics.walk import MAX_CYCLES, STILL_M, Figures, Run, Seeds, check_size, figures, over_seeds
 from app.textfile import shown
 
 __all__ = ["DT_RANGE_S", "add_arguments", "run"]
@@ -33,6 +36,9 @@ __all__ = ["DT_RANGE_S", "add_arguments", "run"]
 DT_RANGE_S = (1e-5, 0.002)
 """The physics timesteps `--dt` takes (s)."""
 SWEEPS = ("body-mass", "torque")
+DEFAULT_SEEDS = 3
+"""Seeds a physics answer is given over, unless told otherwise."""
+MAX_SEEDS = 64
 
 
 def add_arguments(sim: argparse.ArgumentParser) -> None:
@@ -43,6 +49,13 @@ def add_arguments(sim: argparse.ArgumentParser) -> None:
     sim.add_argument("--dt", type=float, default=0.0005, metavar="S", help="physics step (default 0.0005 s)")
     sim.add_argument(
         "--seed", type=int, default=0, help="where each servo rests in its dead band (default 0)"
+    )
+    sim.add_argument(
+        "--seeds",
+        type=int,
+        default=DEFAULT_SEEDS,
+        metavar="K",
+        help=f"walk each gait on K seeds from --seed on (default {DEFAULT_SEEDS}; 1: --seed alone)",
     )
     sim.add_argument("--body-mass", type=float, default=None, metavar="G", help="the body's mass instead")
     sim.add_argument(
@@ -67,6 +80,8 @@ def options(args: argparse.Namespace) -> ModelOptions:
         raise UsageError(f"--torque-scale must be within {lo:g}..{hi:g}, got {args.torque_scale}")
     if not 0 <= args.seed < 2**63:
         raise UsageError(f"--seed must be within 0..2**63-1, got {args.seed}")
+    if not 1 <= args.seeds <= MAX_SEEDS or args.seed + args.seeds > 2**63:
+        raise UsageError(f"--seeds must be within 1..{MAX_SEEDS} (seeds up to 2**63-1), got {args.seeds}")
     return ModelOptions(timestep_s=args.dt, torque_scale=args.torque_scale)
 
 
@@ -91,6 +106,7 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
         if args.sweep:
             return _sweep(robot, args, walks, opt)
         results = {name: _figures(robot, args, w, opt) for name, w in walks.items()}
+        spread = {name: _seeds(robot, args, walks[name], opt, f.run) for name, f in results.items()}
         if args.export or args.record:
             (fig,) = results.values()
             _outputs(robot, args, fig)
@@ -108,7 +124,8 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
         "policy": args.policy,
         "seed": args.seed,
         "torque_scale": opt.torque_scale,
-        "gaits": {name: f.to_dict() for name, f in results.items()},
+        "seeds": list(_seed_list(args)),
+        "gaits": {name: {**f.to_dict(), "over_seeds": spread[name].to_dict()} for name, f in results.items()},
     }
     if args.json:
         print(dumps(tidy(out)))
@@ -118,8 +135,27 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
             f"({robot.body_mass_kg * 1e3:.1f} g body), in MuJoCo"
         )
         for name, f in results.items():
-            print(_text(name, f))
+            print(_text(name, f, spread[name]))
     return 0
+
+
+def _seed_list(args: argparse.Namespace) -> tuple[int, ...]:
+    return tuple(range(args.seed, args.seed + args.seeds))
+
+
+def _seeds(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions, first: Run) -> Seeds:
+    """The gait on every seed at dt (the first seed's run is the one already done)."""
+    return over_seeds(
+        robot,
+        walk.gait,
+        _seed_list(args),
+        velocity=walk.velocity,
+        policy=args.policy,
+        offset=walk.offset,
+        cycles=args.cycles,
+        options=opt,
+        first=first,
+    )
 
 
 def _figures(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions) -> Figures:
@@ -179,13 +215,14 @@ def _log(robot: Robot, args: argparse.Namespace, run: Run) -> None:
 def _sweep(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk], opt: ModelOptions) -> int:
     find = body_mass_limit if args.sweep == "body-mass" else torque_limit
     results: dict[str, SweepResult] = {
-        name: find(robot, w.gait, options=opt, seed=args.seed) for name, w in walks.items()
+        name: find(robot, w.gait, options=opt, seeds=_seed_list(args)) for name, w in walks.items()
     }
     out = {
         "robot": robot.name,
         "sweep": args.sweep,
         "steps": SWEEP_STEPS,
-        "criterion": "travel >= 90 % of commanded and no fall",
+        "criterion": "travel >= 90 % of commanded and no fall, on every seed",
+        "seeds": list(_seed_list(args)),
         "dt_s": opt.timestep_s,
         "gaits": {name: r.to_dict() for name, r in results.items()},
     }
@@ -197,16 +234,24 @@ def _sweep(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk], opt: 
         print(dumps(tidy(out)))
         return 0
     what = "heaviest body that walks" if args.sweep == "body-mass" else "weakest servo that walks"
-    print(f"{robot.name}: {what} ({SWEEP_STEPS} bisection steps, travel >= 90 % and no fall)")
+    print(
+        f"{robot.name}: {what} ({SWEEP_STEPS} bisection steps, travel >= 90 % and no fall "
+        f"on every one of {args.seeds} seed{'s' if args.seeds > 1 else ''})"
+    )
     for name, r in results.items():
-        walks_at = "nothing in the range" if r.walks_at is None else f"{r.walks_at:.3g} {r.unit}"
-        fails = "" if r.fails_at is None else f" (fails at {r.fails_at:.3g})"
-        print(f"  {name:<7} {walks_at}{fails}, {r.runs} runs")
+        print(f"  {name:<7} {r.text()}; {r.runs} runs")
     return 0
 
 
-def _text(name: str, f: Figures) -> str:
+def _text(name: str, f: Figures, seeds: Seeds) -> str:
     d = f.to_dict()
+    ratio = seeds.figure("progress_ratio")
+    values = " / ".join(f"{v:.1%}" for v in ratio.values)
+    what = "travel" if f.run.commanded_travel_m > STILL_M else "turn"
+    over = (
+        f"  {f'over {len(seeds.runs)} seeds':<17}{what} {values}: mean {ratio.mean:.1%}, "
+        f"lowest {ratio.min:.1%}, spread {ratio.spread:.1%}; walks on {seeds.walks_on} of {len(seeds.runs)}"
+    )
     verdict = (
         f"FELL at t = {d['fell_t_s']:.2f} s: {d['fell_reason']}"
         if d["fell"]
@@ -246,6 +291,7 @@ def _text(name: str, f: Figures) -> str:
             f"  margins          static min {d['min_static_margin_mm']:.2f} mm, dynamic min "
             f"{d['min_dynamic_margin_mm']:.2f} mm",
             f"  speed            {d['realtime_factor']:.1f}x real time at dt = {d['dt_s']:g} s",
-            f"  verdict          {verdict}",
+            f"  verdict          {verdict} (seed {seeds.seeds[0]})",
+            over,
         ]
     )

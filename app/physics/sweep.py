@@ -1,8 +1,9 @@
 """The paper's open question in the physics: how heavy a body, how weak a servo, still walks.
 
 A robot *walks* a gait when it covers at least 90 % of the commanded travel without falling
-(`Run.walks`). Both sweeps bisect on that test, a few runs each, from a bracket that is
-checked first:
+(`Run.walks`), on every seed asked (each servo rests somewhere else in its dead band). Both
+sweeps bisect on that test, a few runs each, from a bracket that is checked first, and report
+the bracket with how many seeds walk at each end:
 
 - `body_mass_limit`: the heaviest body (g) each gait carries walking;
 - `torque_limit`: the weakest servo (the smallest `torque_nm` scale) that walks the robot.
@@ -39,7 +40,11 @@ SWEEP_CYCLES = 2.0
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
-    """The edge a sweep found: the last value that walks and the first that does not."""
+    """The edge a sweep found: the last value that walks on every seed and the first that does not.
+
+    A value *walks* when every seed walks it; the bracket says on how many seeds each end walked
+    ("walks at 13.5 g on 3 of 3 seeds, fails at 19.7 g, where 1 of 3 walk").
+    """
 
     gait: str
     walks_at: float | None
@@ -48,10 +53,29 @@ class SweepResult:
     """The nearest value that fails (None: the whole bracket walks)."""
     runs: int
     unit: str
+    seeds: tuple[int, ...] = (0,)
+    walks_on_at_fail: int | None = None
+    """How many of the seeds still walk at `fails_at`."""
 
     def to_dict(self) -> dict:
         """JSON-ready."""
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        out["seeds"] = list(self.seeds)
+        return out
+
+    def text(self) -> str:
+        """The bracket in words."""
+        n = len(self.seeds)
+        if self.walks_at is None:
+            return f"walks nowhere in the range: fails at {self.fails_at:.3g} {self.unit} ({self._fail_on()})"
+        head = f"walks at {self.walks_at:.3g} {self.unit} on {n} of {n} seed{'s' if n > 1 else ''}"
+        if self.fails_at is None:
+            return head + ", the whole range"
+        return f"{head}, fails at {self.fails_at:.3g} {self.unit} ({self._fail_on()})"
+
+    def _fail_on(self) -> str:
+        k = self.walks_on_at_fail or 0
+        return f"{k} of {len(self.seeds)} seeds walk there"
 
 
 def bisect(walks: Callable[[float], bool], good: float, bad: float, *, steps: int = SWEEP_STEPS) -> float:
@@ -76,38 +100,64 @@ def with_body_mass(robot: Robot, mass_g: float) -> Robot:
     return Robot(msgspec.structs.replace(spec, body=body))
 
 
+class _Seeded:
+    """A value walks when every seed walks it; remembers on how many seeds each value walked."""
+
+    def __init__(self, walk: Callable[[float, int], bool], seeds: tuple[int, ...]) -> None:
+        self.walk = walk
+        self.seeds = seeds
+        self.runs = 0
+        self.walking: dict[float, int] = {}
+
+    def __call__(self, x: float) -> bool:
+        ok = 0
+        for seed in self.seeds:
+            self.runs += 1
+            ok += self.walk(x, seed)
+        self.walking[x] = ok
+        return ok == len(self.seeds)
+
+
 def body_mass_limit(
-    robot: Robot, gait: Gait, *, options: ModelOptions | None = None, steps: int = SWEEP_STEPS, seed: int = 0
+    robot: Robot,
+    gait: Gait,
+    *,
+    options: ModelOptions | None = None,
+    steps: int = SWEEP_STEPS,
+    seed: int = 0,
+    seeds: tuple[int, ...] | None = None,
 ) -> SweepResult:
-    """The heaviest body (g) with which `robot` walks `gait`."""
-    runs = 0
+    """The heaviest body (g) with which `robot` walks `gait` on every seed (default: `seed` alone)."""
 
-    def walks(mass_g: float) -> bool:
-        nonlocal runs
-        runs += 1
-        run = simulate(with_body_mass(robot, mass_g), gait, cycles=SWEEP_CYCLES, options=options, seed=seed)
-        return run.walks
+    def walk(mass_g: float, s: int) -> bool:
+        heavier = with_body_mass(robot, mass_g)
+        return simulate(heavier, gait, cycles=SWEEP_CYCLES, options=options, seed=s).walks
 
+    walks = _Seeded(walk, seeds or (seed,))
     lo, hi = BODY_MASS_RANGE_G
-    return _edge(gait.name, walks, lo, hi, steps=steps, unit="g", runs=lambda: runs)
+    return _edge(gait.name, walks, lo, hi, steps=steps, unit="g")
 
 
 def torque_limit(
-    robot: Robot, gait: Gait, *, options: ModelOptions | None = None, steps: int = SWEEP_STEPS, seed: int = 0
+    robot: Robot,
+    gait: Gait,
+    *,
+    options: ModelOptions | None = None,
+    steps: int = SWEEP_STEPS,
+    seed: int = 0,
+    seeds: tuple[int, ...] | None = None,
 ) -> SweepResult:
-    """The smallest `torque_nm` scale with which `robot` walks `gait` (weak fails, strong walks)."""
+    """The smallest `torque_nm` scale with which `robot` walks `gait` on every seed (weak fails)."""
     opt = options or ModelOptions()
-    runs = 0
 
-    def walks(log_scale: float) -> bool:
-        nonlocal runs
-        runs += 1
+    def walk(log_scale: float, s: int) -> bool:
         scaled = dataclasses.replace(opt, torque_scale=math.exp(log_scale))
-        return simulate(robot, gait, cycles=SWEEP_CYCLES, options=scaled, seed=seed).walks
+        return simulate(robot, gait, cycles=SWEEP_CYCLES, options=scaled, seed=s).walks
 
+    walks = _Seeded(walk, seeds or (seed,))
     lo, hi = (math.log(s) for s in TORQUE_SCALE_RANGE)
     # Strong walks: bisect from the strong end toward the weak one.
-    edge = _edge(gait.name, walks, hi, lo, steps=steps, unit="x torque_nm", runs=lambda: runs)
+    edge = _edge(gait.name, walks, hi, lo, steps=steps, unit="x torque_nm")
     return dataclasses.replace(
         edge,
         walks_at=None if edge.walks_at is None else math.exp(edge.walks_at),
@@ -115,21 +165,17 @@ def torque_limit(
     )
 
 
-def _edge(
-    gait: str,
-    walks: Callable[[float], bool],
-    good: float,
-    bad: float,
-    *,
-    steps: int,
-    unit: str,
-    runs: Callable[[], int],
-) -> SweepResult:
+def _edge(gait: str, walks: _Seeded, good: float, bad: float, *, steps: int, unit: str) -> SweepResult:
     """Bisect between `good` and `bad` after checking that they bracket the edge."""
+
+    def result(walks_at: float | None, fails_at: float | None) -> SweepResult:
+        on = None if fails_at is None else walks.walking.get(fails_at)
+        return SweepResult(gait, walks_at, fails_at, walks.runs, unit, walks.seeds, on)
+
     if not walks(good):
-        return SweepResult(gait, None, good, runs(), unit)
+        return result(None, good)
     if walks(bad):
-        return SweepResult(gait, bad, None, runs(), unit)
+        return result(bad, None)
     last_bad = bad
 
     def tracked(x: float) -> bool:
@@ -140,4 +186,4 @@ def _edge(
         return ok
 
     edge = bisect(tracked, good, bad, steps=steps)
-    return SweepResult(gait, edge, last_bad, runs(), unit)
+    return result(edge, last_bad)

@@ -53,8 +53,11 @@ __all__ = [
     "Figures",
     "Run",
     "Sample",
+    "Seeds",
+    "Spread",
     "check_size",
     "figures",
+    "over_seeds",
     "simulate",
 ]
 
@@ -370,6 +373,100 @@ def figures(
         for o in (opt, half)
     ]
     return Figures(runs[0], runs[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class Spread:
+    """One figure over seeds: every value, their mean, the lowest and the spread (max − min)."""
+
+    values: tuple[float, ...]
+
+    @property
+    def mean(self) -> float:
+        """The mean over seeds."""
+        return float(np.mean(self.values))
+
+    @property
+    def min(self) -> float:
+        """The lowest value."""
+        return float(np.min(self.values))
+
+    @property
+    def spread(self) -> float:
+        """The largest minus the lowest value."""
+        return float(np.max(self.values) - np.min(self.values))
+
+    def to_dict(self) -> dict:
+        """JSON-ready."""
+        return {"values": list(self.values), "mean": self.mean, "min": self.min, "spread": self.spread}
+
+
+@dataclasses.dataclass(frozen=True)
+class Seeds:
+    """A gait walked on several seeds (each servo resting elsewhere in its dead band), at one dt."""
+
+    seeds: tuple[int, ...]
+    runs: tuple[Run, ...]
+
+    @property
+    def walks_on(self) -> int:
+        """How many seeds walk."""
+        return sum(r.walks for r in self.runs)
+
+    def figure(self, name: str) -> Spread:
+        """A `Run` figure (an attribute or property name) over the seeds."""
+        return Spread(tuple(float(getattr(r, name)) for r in self.runs))
+
+    def to_dict(self) -> dict:
+        """The figures over seeds in people's units."""
+        mm = 1e3
+        return {
+            "seeds": list(self.seeds),
+            "walks_on": self.walks_on,
+            "of": len(self.runs),
+            "fell_on": sum(r.fell for r in self.runs),
+            "progress_ratio": self.figure("progress_ratio").to_dict(),
+            "travel_mm": _scaled(self.figure("travel_m"), mm),
+            "lateral_mm": _scaled(self.figure("lateral_m"), mm),
+            "saturated_fraction": self.figure("saturated_fraction").to_dict(),
+            "min_static_margin_mm": _scaled(self.figure("min_static_margin_m"), mm),
+            "body_height_min_mm": _scaled(self.figure("body_height_min_m"), mm),
+        }
+
+
+def _scaled(spread: Spread, k: float) -> dict:
+    return Spread(tuple(v * k for v in spread.values)).to_dict()
+
+
+def over_seeds(
+    robot: Robot,
+    gait: Gait,
+    seeds: tuple[int, ...],
+    *,
+    velocity: Velocity | None = None,
+    policy: str = "force",
+    offset: BodyPose | None = None,
+    cycles: float = 3.0,
+    options: ModelOptions | None = None,
+    first: Run | None = None,
+) -> Seeds:
+    """`simulate` on each seed (`first`: the run of `seeds[0]`, already done)."""
+    runs = [
+        first
+        if first is not None and i == 0
+        else simulate(
+            robot,
+            gait,
+            velocity=velocity,
+            policy=policy,
+            offset=offset,
+            cycles=cycles,
+            options=options,
+            seed=seed,
+        )
+        for i, seed in enumerate(seeds)
+    ]
+    return Seeds(tuple(seeds), tuple(runs))
 
 
 def dynamic_margin(feet: Array, forces: Array) -> float:
