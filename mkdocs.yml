@@ -26,6 +26,7 @@ nav:
   - Firmware: firmware.md
   - Hexapod: hexapod.md
   - Physics: physics.md
+  - Studies: study.md
   - Flight logs: logging.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md

@@ -79,7 +79,11 @@ class Simulator:
         self.robot = robot
         self.options = options or ModelOptions()
         mujoco.set_mju_user_warning(_note_warning)
-        self.model = mujoco.MjModel.from_xml_string(mjcf_text(robot, self.options))
+        try:
+            self.model = mujoco.MjModel.from_xml_string(mjcf_text(robot, self.options))
+        except ValueError as exc:  # MuJoCo's compiler: say which part of this robot it cannot take
+            text = " ".join(str(exc).split()).removeprefix("Error: ")
+            raise ValueError(f"the physics cannot build {robot.name}: {text}") from None
         self.data = mujoco.MjData(self.model)
         m = self.model
         obj = mujoco.mjtObj
