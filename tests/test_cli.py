@@ -165,9 +165,10 @@ def test_leg_only_where_a_leg_file_is_read():
     takes_leg = {
         name for name, p in sub.choices.items() if any("--leg" in a.option_strings for a in p._actions)
     }
-    # `ports` lists serial ports, `recording` serves a saved .viser file and `log` summarises a
-    # flight log (which says what it drove): none reads a leg.
-    assert takes_leg == set(COMMANDS) - {"ports", "recording", "log"}
+    # `ports` lists serial ports, `recording` serves a saved .viser file, `log` summarises a
+    # flight log (which says what it drove) and `study` names its leg in the study file: none
+    # reads a leg from --leg.
+    assert takes_leg == set(COMMANDS) - {"ports", "recording", "log", "study"}
 
 
 def test_help_lists_every_command_without_importing_them():

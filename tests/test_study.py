@@ -355,3 +355,44 @@ def test_fuzzed_study_files_plan_or_say_why_in_one_line(record):
         assert message.startswith("fuzz.toml") and "\n" not in message and len(message) < 2000
         return
     assert 0 < len(plan.tasks) <= 60 and len({t.key for t in plan.tasks}) == len(plan.tasks)
+
+
+OPTIMISE = """
+name = "optimise test"
+measure = ["workspace"]
+[vary]
+"geometry.femur_mm" = { low = 20, high = 30 }
+"limits.stroke_deg" = [30, 34]
+[settings]
+workspace_step_mm = 3
+[optimise]
+maximise = "workspace.v_free_mm3"
+subject_to = ["workspace.ratio >= 1.3", "workspace.v_free_mm3 <= 30000"]
+trials = 6
+batch = 3
+recheck_seeds = 2
+"""
+
+
+def test_an_optimisation_runs_in_batches_and_rechecks_its_optimum(cluster, tmp_path):
+    study = tmp_path / "o.toml"
+    study.write_text(OPTIMISE)
+    out = tmp_path / "out"
+    argv = ["study", str(study), "--scheduler", cluster.address, "--out", str(out), "--json"]
+    code, text, err = _cli(argv)
+    assert code == 0, err
+    record = json.loads(text)
+    rows = read_results(out).to_pylist()
+    search = [r for r in rows if r["seed"] == 0]
+    assert len(rows) == 6 + 2  # six candidates on seed 0, the optimum again at dt/2 on seeds 0 and 1
+    # The optimum is the best candidate that meets both constraints, as its own rows say.
+    ok = [r for r in search if r["workspace.ratio"] >= 1.3 and r["workspace.v_free_mm3"] <= 30000]
+    best = max(ok, key=lambda r: r["workspace.v_free_mm3"])
+    assert record["best"]["objective"] == best["workspace.v_free_mm3"]
+    assert record["best"]["values"]["geometry.femur_mm"] == round(best["geometry.femur_mm"], 10)
+    assert record["recheck"]["dt_s"] == 0.00025 and record["recheck"]["seeds"] == 2
+    # Run again: Optuna, told the same figures, asks the same candidates; nothing is computed.
+    before = sorted(p.name for p in out.glob("points-*.parquet"))
+    code, again, _ = _cli(argv)
+    assert code == 0 and json.loads(again)["best"] == record["best"]
+    assert sorted(p.name for p in out.glob("points-*.parquet")) == before

@@ -30,6 +30,7 @@ SECTIONS = (
     "hexapod",
     "hexview",
     "physics",
+    "study",
     "logging",
 )
 """Section names in report order; each is `app.bench.<name>`."""

@@ -18,7 +18,7 @@ COMMANDS: dict[str, str] = {
     "simboard": "run a simulated servo board on a pty (prints the path to connect to)",
     "ports": "list serial ports (ptys are not listed: a path or pyserial URL can always be typed)",
     "bench": "benchmarks (one core): IK, drag, the page's feel, workspace, serial bridge, body, emulator, "
-    "hexapod, its page, physics, flight log",
+    "hexapod, its page, physics, studies, flight log",
     "hexapod": "the six-legged robot: its viewer, gait checks, playback and description",
     "study": "many points of the workspace, foot force, gait check and physics, on a Dask cluster (Parquet)",
     "log": "summarise a flight log (--log FILE.mcap), as text, JSON or one topic as CSV",

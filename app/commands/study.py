@@ -28,9 +28,10 @@ from app.commands.errors import UsageError
 from app.legfile import LegFileError
 from app.study.engine import EngineError, Report, connect, prepare
 from app.study.engine import run as run_study
-from app.study.file import StudyFileError, load_study
+from app.study.file import Range, StudyFile, StudyFileError, load_study
 from app.study.keys import Base
-from app.study.plan import DEFAULT_MAX_POINTS, Plan, make_plan
+from app.study.optimise import optimise
+from app.study.plan import DEFAULT_MAX_POINTS, Plan, make_plan, make_task
 from app.study.results import Store
 from app.textfile import shown
 
@@ -84,10 +85,15 @@ def run(args: argparse.Namespace) -> int:
             None if spec.leg is None else spec.path(spec.leg),
             None if spec.robot is None else spec.path(spec.robot),
         )
-        plan = make_plan(spec, base, max_points=args.max_points)
+        if spec.optimise is not None:
+            plan = _search_plan(spec, base, max_points=args.max_points)
+        else:
+            plan = make_plan(spec, base, max_points=args.max_points)
     except (StudyFileError, LegFileError) as exc:
         raise UsageError(str(exc)) from None
     out = Path(args.out) if args.out else Path(args.file).with_name(Path(args.file).stem + "-results")
+    if spec.optimise is not None:
+        return _optimise(spec, base, plan, out, args)
     try:
         store = prepare(plan, out)
         if not {t.key for t in plan.tasks} - store.done():  # all there: no cluster to start
@@ -153,3 +159,83 @@ def _print(report: Report, out: Path, *, as_json: bool) -> None:
         f"{report.failed} failed; {report.wall_s:.1f} s"
         + (f" ({per_hour:,.0f} points per hour)" if report.computed else "")
     )
+
+
+def _search_plan(spec: StudyFile, base: Base, *, max_points: int) -> Plan:
+    """An optimisation's results table (its points are proposed as it runs), its size checked,
+    and its first candidate built (the base with each range's low end) to check the files."""
+    opt = spec.optimise
+    assert opt is not None
+    count = opt.trials * len(opt.seeds) + opt.recheck_seeds
+    if count > max_points:
+        raise StudyFileError(
+            f"{spec.source}: {opt.trials} trials on {len(opt.seeds)} seeds and the re-check are {count} "
+            f"points, more than {max_points}: pass --max-points {count} to run them"
+        )
+    first = {k: (v.low if isinstance(v, Range) else v[0]) for k, v in spec.vary.items()}
+    try:
+        make_task(spec, base, {**first, "seed": opt.seeds[0]})
+    except ValueError as exc:
+        raise StudyFileError(f"{spec.source}: the candidate {first}: {exc}") from None
+    return Plan(name=spec.name, keys=(*spec.vary, "seed"), tasks=(), measure=spec.measure)
+
+
+def _optimise(spec: StudyFile, base: Base, plan: Plan, out: Path, args: argparse.Namespace) -> int:
+    opt = spec.optimise
+    assert opt is not None
+    try:
+        store = prepare(plan, out)
+        with connect(args.scheduler, workers=args.workers) as client:
+            if client.dashboard_link and not args.json:
+                where = client.dashboard_link
+                print(f"antleg study: {plan.name}: {opt.trials} candidates; dashboard {where}", flush=True)
+            result = optimise(spec, base, store, client)
+    except EngineError as exc:
+        raise UsageError(str(exc)) from None
+    feasible = sum(c.feasible for c in result.candidates)
+    record = {
+        "metric": result.metric,
+        "direction": result.direction,
+        "candidates": len(result.candidates),
+        "feasible": feasible,
+        "failed": result.failed,
+        "results": shown(out),
+        "best": None
+        if result.best is None
+        else {"values": result.best.values, "objective": result.best.objective, "seeds": list(opt.seeds)},
+        "recheck": None
+        if result.recheck is None
+        else {
+            "dt_s": result.recheck_dt_s,
+            "seeds": opt.recheck_seeds,
+            "objective": result.recheck.objective,
+            "feasible": result.recheck.feasible,
+            "violation": result.recheck.violation,
+        },
+    }
+    if args.json:
+        print(dumps(tidy(record)))
+    else:
+        word = "highest" if result.direction == "maximize" else "lowest"
+        n = len(result.candidates)
+        print(f"antleg study: {n} candidates, {feasible} feasible; {word} {result.metric}:")
+        if result.best is None:
+            print("  none feasible")
+        else:
+            values = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in
+                               result.best.values.items())  # fmt: skip
+            print(f"  {values}: {result.best.objective:.4g} (mean of {len(opt.seeds)} seeds at dt)")
+            r = result.recheck
+            assert r is not None
+            verdict = (
+                "every constraint holds on every seed"
+                if r.feasible
+                else f"a constraint FAILS there (worst excess {r.violation:.4g})"
+            )
+            head = f"  re-run at dt = {result.recheck_dt_s:g} s on {opt.recheck_seeds} seeds"
+            print(f"{head}: {r.objective:.4g}; {verdict}")
+    if result.failed:
+        lost = f"{result.failed} points failed (their workers died); run again"
+        print(f"antleg study: error: {lost}", file=sys.stderr)
+        return 1
+    return 0

@@ -44,6 +44,7 @@ Example:
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import msgspec
@@ -56,6 +57,8 @@ from app.tomlfile import decode_toml
 __all__ = [
     "MEASURES",
     "METHODS",
+    "METRIC_COLUMNS",
+    "Optimise",
     "Range",
     "Sample",
     "Scaling",
@@ -71,6 +74,37 @@ MEASURES = ("workspace", "force", "check", "sim")
 `hexapod sim`."""
 METHODS = ("grid", "sobol", "lhs")
 """How points are chosen."""
+METRIC_COLUMNS: dict[str, tuple[str, ...]] = {
+    "workspace": ("workspace.v_fixed_mm3", "workspace.v_free_mm3", "workspace.ratio"),
+    "force": ("force.neutral_n",),
+    "check": (
+        "check.ok",
+        "check.carries",
+        "check.speed_mm_s",
+        "check.yaw_rate_deg_s",
+        "check.min_margin_mm",
+        "check.worst_stroke_margin_deg",
+        "check.worst_torque_ratio",
+        "check.body_mass_limit_g",
+        "check.max_leg_load_n",
+    ),
+    "sim": (
+        "sim.travel_ratio",
+        "sim.travel_mm",
+        "sim.lateral_mm",
+        "sim.yaw_ratio",
+        "sim.speed_mm_s",
+        "sim.walks",
+        "sim.fell",
+        "sim.saturated_fraction",
+        "sim.body_height_min_mm",
+        "sim.min_static_margin_mm",
+        "sim.min_dynamic_margin_mm",
+        "sim.stance_slip_mm",
+        "sim.loop_gap_mm",
+    ),
+}
+"""The columns each measurement fills (`app.study.measure` gives their types)."""
 MAX_SAMPLE = 1 << 20
 """The most points one sample may ask for (the command's own cap is far lower)."""
 
@@ -151,6 +185,61 @@ class Settings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=
             raise ValueError(f"`reading` must be theta3 or channel3, got {self.reading!r}")
 
 
+CONSTRAINT = re.compile(r"^\s*([\w.]+)\s*(>=|<=)\s*([-+0-9.eE]+)\s*$")
+"""`metric >= number` or `metric <= number`."""
+
+
+class Optimise(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
+    """An optimisation instead of a sample: Optuna's ask/tell, candidates in parallel batches.
+
+    Each candidate runs on every one of `seeds`; its objective is the mean over them, and every
+    constraint must hold on every seed. The best feasible candidate is run again at dt/2 on
+    `recheck_seeds` seeds before it is reported.
+    """
+
+    maximise: str | None = None
+    minimise: str | None = None
+    subject_to: tuple[str, ...] = ()
+    trials: int = 32
+    batch: int = 4
+    seeds: tuple[int, ...] = (0,)
+    seed: int = 0
+    recheck_seeds: int = 5
+
+    def __post_init__(self) -> None:
+        if (self.maximise is None) == (self.minimise is None):
+            raise ValueError("give one of `maximise` and `minimise` (a measurement's column)")
+        if not 1 <= self.trials <= 100_000:
+            raise ValueError(f"`trials` must be within 1..100000, got {self.trials}")
+        if not 1 <= self.batch <= 1024:
+            raise ValueError(f"`batch` must be within 1..1024, got {self.batch}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or len(self.seeds) > 64:
+            raise ValueError("`seeds` must list 1..64 different seeds")
+        for value in (*self.seeds, self.seed):
+            if not 0 <= value < 2**63:
+                raise ValueError(f"a seed must be within 0..2**63-1, got {value}")
+        if not 1 <= self.recheck_seeds <= 64:
+            raise ValueError(f"`recheck_seeds` must be within 1..64, got {self.recheck_seeds}")
+        for text in self.subject_to:
+            if CONSTRAINT.match(text) is None:
+                raise ValueError(f"`subject_to` takes 'metric >= number' or 'metric <= number', got {text!r}")
+            float(CONSTRAINT.match(text).group(3))  # type: ignore[union-attr]
+
+    @property
+    def metric(self) -> str:
+        """The column optimised."""
+        return self.maximise if self.maximise is not None else str(self.minimise)
+
+    def constraints(self) -> list[tuple[str, str, float]]:
+        """(metric, '>=' or '<=', bound) of each constraint."""
+        out = []
+        for text in self.subject_to:
+            m = CONSTRAINT.match(text)
+            assert m is not None  # checked on load
+            out.append((m.group(1), m.group(2), float(m.group(3))))
+        return out
+
+
 class StudyFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
     """A whole study file. `source` is where it came from."""
 
@@ -163,6 +252,7 @@ class StudyFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only
     fixed: dict[str, Value] = msgspec.field(default_factory=dict)
     scaling: Scaling | None = None
     settings: Settings = msgspec.field(default_factory=Settings)
+    optimise: Optimise | None = None
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -175,8 +265,11 @@ class StudyFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only
         for m in self.measure:
             if m not in MEASURES:
                 raise ValueError(f"`measure` must name one or more of {', '.join(MEASURES)}, got {m!r}")
+        method = "optimise" if self.optimise is not None else self.sample.method
         for key, value in self.vary.items():
-            _check_vary(key, value, self.sample.method)
+            _check_vary(key, value, method)
+        if self.optimise is not None:
+            _check_optimise(self.optimise, self)
         for key, value in self.fixed.items():
             if key in self.vary:
                 raise ValueError(f"[fixed] `{key}` is varied too: give it in one table")
@@ -193,14 +286,32 @@ class StudyFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only
         return p if p.is_absolute() or not self.source else Path(self.source).parent / p
 
 
+def _check_optimise(opt: Optimise, spec: StudyFile) -> None:
+    columns = {c for m in spec.measure for c in METRIC_COLUMNS[m]}
+    for name in (opt.metric, *(c for c, _, _ in opt.constraints())):
+        if name not in columns:
+            raise ValueError(
+                f"[optimise] `{name}` is not a column of the measurements {', '.join(spec.measure)} "
+                f"({', '.join(sorted(columns))})"
+            )
+    if "seed" in spec.vary or "seed" in spec.fixed:
+        raise ValueError("[optimise] runs every candidate on its `seeds`: `seed` is not a key to vary here")
+    if spec.sample != Sample():
+        raise ValueError("[optimise] chooses its own candidates: leave out [sample]")
+    if not spec.vary:
+        raise ValueError("[optimise] needs at least one key in [vary]")
+
+
 def _check_vary(key: str, value: list[Value] | Range, method: str) -> None:
     where = f"[vary] {key}"
     if isinstance(value, Range):
         if key in CHOICE_KEYS or key == "seed":
             raise ValueError(f"{where}: takes a list of values, not a range")
+        if method == "optimise" and value.steps is not None:
+            raise ValueError(f"{where}: `steps` belongs to a grid; an optimisation searches low..high")
         if method == "grid" and value.steps is None:
             raise ValueError(f"{where}: a grid needs `steps` (how many values from low to high)")
-        if method != "grid" and value.steps is not None:
+        if method in ("sobol", "lhs") and value.steps is not None:
             raise ValueError(f"{where}: `steps` belongs to a grid; {method} draws within low..high")
         _check_values(where, key, [value.low, value.high])
         return

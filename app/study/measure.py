@@ -37,44 +37,16 @@ from app.hexapod.check import check_gait
 from app.kinematics import Leg
 from app.physics.sim import SimulationDiverged
 from app.physics.walk import simulate
+from app.study.file import METRIC_COLUMNS
 from app.study.keys import Scaling, build
 from app.study.plan import Task
 
 __all__ = ["METRICS", "run_point", "schema"]
 
+_BOOLEAN = {"check.ok", "check.carries", "sim.walks", "sim.fell"}
 METRICS: dict[str, dict[str, pa.DataType]] = {
-    "workspace": {
-        "workspace.v_fixed_mm3": pa.float64(),
-        "workspace.v_free_mm3": pa.float64(),
-        "workspace.ratio": pa.float64(),
-    },
-    "force": {"force.neutral_n": pa.float64()},
-    "check": {
-        "check.ok": pa.bool_(),
-        "check.carries": pa.bool_(),
-        "check.speed_mm_s": pa.float64(),
-        "check.yaw_rate_deg_s": pa.float64(),
-        "check.min_margin_mm": pa.float64(),
-        "check.worst_stroke_margin_deg": pa.float64(),
-        "check.worst_torque_ratio": pa.float64(),
-        "check.body_mass_limit_g": pa.float64(),
-        "check.max_leg_load_n": pa.float64(),
-    },
-    "sim": {
-        "sim.travel_ratio": pa.float64(),
-        "sim.travel_mm": pa.float64(),
-        "sim.lateral_mm": pa.float64(),
-        "sim.yaw_ratio": pa.float64(),
-        "sim.speed_mm_s": pa.float64(),
-        "sim.walks": pa.bool_(),
-        "sim.fell": pa.bool_(),
-        "sim.saturated_fraction": pa.float64(),
-        "sim.body_height_min_mm": pa.float64(),
-        "sim.min_static_margin_mm": pa.float64(),
-        "sim.min_dynamic_margin_mm": pa.float64(),
-        "sim.stance_slip_mm": pa.float64(),
-        "sim.loop_gap_mm": pa.float64(),
-    },
+    m: {c: pa.bool_() if c in _BOOLEAN else pa.float64() for c in columns}
+    for m, columns in METRIC_COLUMNS.items()
 }
 """The columns each measurement fills (people's units, as the commands print them)."""
 

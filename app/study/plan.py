@@ -31,7 +31,7 @@ from app import __version__
 from app.study.file import Range, StudyFile, StudyFileError
 from app.study.keys import Base, build
 
-__all__ = ["DEFAULT_MAX_POINTS", "Plan", "Task", "make_plan", "point_key"]
+__all__ = ["DEFAULT_MAX_POINTS", "Plan", "Task", "make_plan", "make_task", "point_key"]
 
 DEFAULT_MAX_POINTS = 1000
 """More points than this need `--max-points`: a typo in a grid should not start a week's run."""
@@ -90,40 +90,49 @@ def make_plan(spec: StudyFile, base: Base, *, max_points: int = DEFAULT_MAX_POIN
             f"{spec.source}: {count} points is more than {max_points}: pass --max-points {count} to run them"
         )
     rows = _grid(spec) if spec.sample.method == "grid" else _sample(spec)
-    scaling = None if spec.scaling is None else msgspec.structs.asdict(spec.scaling)
-    settings = msgspec.structs.asdict(spec.settings)
     tasks = []
     seen: set[str] = set()
     for values in rows:
-        task_values = {**spec.fixed, **values}
         try:
-            build(base, task_values, scaling=spec.scaling)
+            task = make_task(spec, base, values)
         except ValueError as exc:
             raise StudyFileError(f"{spec.source}: the point {_shown(values)}: {exc}") from None
-        record = {
-            "values": task_values,
-            "leg": base.leg_text,
-            "robot": base.robot_text,
-            "measure": sorted(spec.measure),
-            "settings": settings,
-            "scaling": scaling,
-        }
-        key = point_key(record)
-        if key in seen:  # a list with a value twice, or a sample that drew one twice
+        if task.key in seen:  # a list with a value twice, or a sample that drew one twice
             continue
-        seen.add(key)
-        tasks.append(
-            Task(
-                key=key,
-                values=values,
-                fixed=dict(spec.fixed),
-                base=base,
-                measure=spec.measure,
-                settings=settings,
-                scaling=scaling,
-            )
-        )
+        seen.add(task.key)
+        tasks.append(task)
     return Plan(name=spec.name, keys=keys, tasks=tuple(tasks), measure=spec.measure)
+
+
+def make_task(
+    spec: StudyFile, base: Base, values: dict[str, Any], *, settings: dict[str, Any] | None = None
+) -> Task:
+    """One point of `spec` (its `[fixed]` keys and `values`), built and checked, with its key.
+
+    Raises:
+        ValueError: a value the point's files or settings refuse (one line).
+    """
+    scaling = None if spec.scaling is None else msgspec.structs.asdict(spec.scaling)
+    settings = settings or msgspec.structs.asdict(spec.settings)
+    task_values = {**spec.fixed, **values}
+    build(base, task_values, scaling=spec.scaling)
+    record = {
+        "values": task_values,
+        "leg": base.leg_text,
+        "robot": base.robot_text,
+        "measure": sorted(spec.measure),
+        "settings": settings,
+        "scaling": scaling,
+    }
+    return Task(
+        key=point_key(record),
+        values=dict(values),
+        fixed=dict(spec.fixed),
+        base=base,
+        measure=spec.measure,
+        settings=settings,
+        scaling=scaling,
+    )
 
 
 def _count(spec: StudyFile) -> int:
