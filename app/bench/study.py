@@ -3,10 +3,10 @@
 The same points (a gait check and a 3-cycle tripod walk each, about a CPU second) run three
 ways in one run: one after another in this process (`run_point` alone: a point's CPU time), on
 a local Dask cluster of one worker process (the study's cost per point: its wall time beyond
-the points' own, as the worker measured them), and on one of two (the speed-up). Each cluster is started and its workers
-have imported antleg before the clock starts, so the figures are the study's own: scheduling,
-shipping each point and its row, writing the Parquet batches. The bench's one-core pin is lifted
-for the clusters (their workers need a core each).
+the points' own, as the worker measured them), and on one of two (the speed-up). Each cluster
+is started and its workers have imported antleg before the clock starts, so the figures are the
+study's own: scheduling, shipping each point and its row, writing the Parquet batches. The
+bench's one-core pin is lifted for the clusters (their workers need a core each).
 """
 
 from __future__ import annotations
