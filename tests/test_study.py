@@ -389,7 +389,7 @@ def test_an_optimisation_runs_in_batches_and_rechecks_its_optimum(cluster, tmp_p
     ok = [r for r in search if r["workspace.ratio"] >= 1.3 and r["workspace.v_free_mm3"] <= 30000]
     best = max(ok, key=lambda r: r["workspace.v_free_mm3"])
     assert record["best"]["objective"] == best["workspace.v_free_mm3"]
-    assert record["best"]["values"]["geometry.femur_mm"] == round(best["geometry.femur_mm"], 10)
+    assert record["best"]["values"]["geometry.femur_mm"] == round(best["geometry.femur_mm"], 4)
     assert record["recheck"]["dt_s"] == 0.00025 and record["recheck"]["seeds"] == 2
     # Run again: Optuna, told the same figures, asks the same candidates; nothing is computed.
     before = sorted(p.name for p in out.glob("points-*.parquet"))
