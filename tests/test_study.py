@@ -385,6 +385,7 @@ def test_an_optimisation_runs_in_batches_and_rechecks_its_optimum(cluster, tmp_p
     rows = read_results(out).to_pylist()
     search = [r for r in rows if r["seed"] == 0]
     assert len(rows) == 6 + 2  # six candidates on seed 0, the optimum again at dt/2 on seeds 0 and 1
+    assert sorted(r["dt_s"] for r in rows) == [0.00025] * 2 + [0.0005] * 6
     # The optimum is the best candidate that meets both constraints, as its own rows say.
     ok = [r for r in search if r["workspace.ratio"] >= 1.3 and r["workspace.v_free_mm3"] <= 30000]
     best = max(ok, key=lambda r: r["workspace.v_free_mm3"])

@@ -55,6 +55,7 @@ BOOKKEEPING: dict[str, pa.DataType] = {
     "antleg_version": pa.string(),
     "status": pa.string(),
     "error": pa.string(),
+    "dt_s": pa.float64(),
     "wall_s": pa.float64(),
     "cpu_s": pa.float64(),
 }
@@ -71,7 +72,12 @@ def schema(keys: dict[str, pa.DataType], measure: tuple[str, ...]) -> pa.Schema:
 def run_point(task: Task) -> dict[str, Any]:
     """Measure one point; the row of the results table (a refused point says why)."""
     wall, cpu = time.perf_counter(), time.process_time()
-    row: dict[str, Any] = {"key": task.key, "antleg_version": __version__, **task.values}
+    row: dict[str, Any] = {
+        "key": task.key,
+        "antleg_version": __version__,
+        "dt_s": task.settings["dt_s"],  # the physics step (an optimum's re-check runs at half)
+        **task.values,
+    }
     try:
         row.update(_measure(task))
         row["status"], row["error"] = "ok", None
