@@ -250,6 +250,27 @@ def killer(task):
 """
 
 
+def test_a_killed_client_loses_no_finished_point(cluster, tmp_path):
+    study = tmp_path / "s.toml"
+    study.write_text(STUDY)
+    out = tmp_path / "results"
+    argv = [str(BIN / "antleg"), "study", str(study), "--scheduler", cluster.address, "--out", str(out)]
+    proc = subprocess.Popen([*argv, "--json"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not list(out.glob("points-*.parquet")) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+    finally:
+        _stop(proc)  # SIGKILL, mid-study: no chance to tidy up
+    kept = read_results(out).num_rows  # every batch on disk is whole
+    assert 0 < kept < len(STROKES) * len(SEEDS)
+    code, text, err = _cli(["study", str(study), "--scheduler", cluster.address, "--out", str(out), "--json"])
+    assert code == 0, err
+    assert json.loads(text)["computed"] == len(STROKES) * len(SEEDS) - kept
+    assert read_results(out).num_rows == len(STROKES) * len(SEEDS)
+
+
 def _killer():
     namespace: dict = {"__name__": "antleg_study_test_killer"}
     exec(_KILLER, namespace)
