@@ -998,6 +998,9 @@ def bad_sim(draw: st.DrawFn) -> tuple[list[str], str | None]:
                     ["--dt", "1e-5", "--cycles", "10"],  # 800 000 steps: past the cap
                     ["--seed", "-1"],
                     ["--seed", "x"],
+                    ["--seeds", "0"],
+                    ["--seeds", "65"],
+                    ["--seed", str(2**63 - 1), "--seeds", "2"],  # a seed past 2**63-1
                     ["--export"],
                 ]
             )
