@@ -87,10 +87,13 @@ class Cluster:
         self.port = _free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         # One failure allowed: a point that kills its worker twice is given up (the default is 3).
+        # A worker holds only the point it runs (no queue: saturation 1), so a worker's death
+        # counts against that point alone, not against one waiting behind it.
         self.scheduler = _start(
             [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(self.port),
              "--dashboard-address", ":0"],
             DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1",
+            DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0",
         )  # fmt: skip
         self.workers = [self.worker() for _ in range(2)]
 
