@@ -998,6 +998,9 @@ def bad_sim(draw: st.DrawFn) -> tuple[list[str], str | None]:
                     ["--dt", "1e-5", "--cycles", "10"],  # 800 000 steps: past the cap
                     ["--seed", "-1"],
                     ["--seed", "x"],
+                    ["--seeds", "0"],
+                    ["--seeds", "65"],
+                    ["--seed", str(2**63 - 1), "--seeds", "2"],  # a seed past 2**63-1
                     ["--export"],
                 ]
             )
@@ -1009,7 +1012,8 @@ def bad_sim(draw: st.DrawFn) -> tuple[list[str], str | None]:
         st.one_of(
             NON_FINITE,
             NOT_A_NUMBER,
-            st.floats(max_value=lo, exclude_max=kind != "body-mass", allow_nan=False).map(repr),
+            # 0 g is a body the robot file allows, and the physics simulates it (legs only).
+            st.floats(max_value=lo, exclude_max=True, allow_nan=False).map(repr),
             st.floats(min_value=hi, exclude_min=True, allow_nan=False).map(repr),
         )
     )

@@ -30,6 +30,7 @@ SECTIONS = (
     "hexapod",
     "hexview",
     "physics",
+    "study",
     "logging",
     "live",
 )

@@ -1,12 +1,15 @@
 """`antleg hexapod sim`: walk the gaits in MuJoCo and print what the physics says.
 
-    antleg hexapod sim [--gait G] [--cycles N] [--dt S] [--seed N] [--body-mass G]
+    antleg hexapod sim [--gait G] [--cycles N] [--dt S] [--seed N] [--seeds K] [--body-mass G]
                        [--torque-scale K] [--set NAME=VALUE] [--json]
                        [--sweep body-mass|torque] [--export FILE.csv] [--record FILE.viser]
 
 Every gait (or the one named) is walked from standing at dt and at dt/2; each result carries
-the loop gap and whether the two steps agree (`converged`). `--sweep` bisects the heaviest
-body each gait carries walking, or the weakest servo that walks the robot. Bad input, a walk
+the loop gap and whether the two steps agree (`converged`). Each gait is walked again on
+`--seeds` seeds in all (default 3: seed, seed + 1, …; each servo rests elsewhere in its dead
+band) and the figures given over them: mean, lowest, spread, and on how many it walks.
+`--sweep` bisects the heaviest body each gait carries walking on every seed, or the weakest
+servo that walks the robot, and gives the bracket with how many seeds walk at each end. Bad input, a walk
 past the caps, or a simulation whose state turns non-finite: one line, exit status 2.
 """
 
@@ -26,10 +29,20 @@ from app.flightlog.recorder import Recorder
 from app.hexapod.robot import Robot
 from app.hexapod.settings import Walk
 from app.physics.export import write_sim_csv
-from app.physics.mjcf import ModelOptions
+from app.physics.mjcf import TORQUE_SCALE_RANGE, ModelOptions
 from app.physics.sim import SimulationDiverged
 from app.physics.sweep import SWEEP_STEPS, SweepResult, body_mass_limit, torque_limit, with_body_mass
-from app.physics.walk import MAX_CYCLES, TICK_RATE_HZ, Figures, Run, check_size, figures
+from app.physics.walk import (
+    MAX_CYCLES,
+    STILL_M,
+    TICK_RATE_HZ,
+    Figures,
+    Run,
+    Seeds,
+    check_size,
+    figures,
+    over_seeds,
+)
 from app.textfile import shown
 
 __all__ = ["DT_RANGE_S", "add_arguments", "run"]
@@ -38,8 +51,10 @@ T = TypeVar("T")
 
 DT_RANGE_S = (1e-5, 0.002)
 """The physics timesteps `--dt` takes (s)."""
-TORQUE_SCALE_RANGE = (0.01, 100.0)
 SWEEPS = ("body-mass", "torque")
+DEFAULT_SEEDS = 3
+"""Seeds a physics answer is given over, unless told otherwise."""
+MAX_SEEDS = 64
 
 
 def add_arguments(sim: argparse.ArgumentParser) -> None:
@@ -50,6 +65,13 @@ def add_arguments(sim: argparse.ArgumentParser) -> None:
     sim.add_argument("--dt", type=float, default=0.0005, metavar="S", help="physics step (default 0.0005 s)")
     sim.add_argument(
         "--seed", type=int, default=0, help="where each servo rests in its dead band (default 0)"
+    )
+    sim.add_argument(
+        "--seeds",
+        type=int,
+        default=DEFAULT_SEEDS,
+        metavar="K",
+        help=f"walk each gait on K seeds from --seed on (default {DEFAULT_SEEDS}; 1: --seed alone)",
     )
     sim.add_argument("--body-mass", type=float, default=None, metavar="G", help="the body's mass instead")
     sim.add_argument(
@@ -74,6 +96,8 @@ def options(args: argparse.Namespace) -> ModelOptions:
         raise UsageError(f"--torque-scale must be within {lo:g}..{hi:g}, got {args.torque_scale}")
     if not 0 <= args.seed < 2**63:
         raise UsageError(f"--seed must be within 0..2**63-1, got {args.seed}")
+    if not 1 <= args.seeds <= MAX_SEEDS or args.seed + args.seeds > 2**63:
+        raise UsageError(f"--seeds must be within 1..{MAX_SEEDS} (seeds up to 2**63-1), got {args.seeds}")
     return ModelOptions(timestep_s=args.dt, torque_scale=args.torque_scale)
 
 
@@ -103,6 +127,10 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
     )
     with logged_run(early) as end:
         results = _simulated(lambda: _walks(robot, args, walks, opt, recorder=early, end=end))
+    # The other seeds after the first seed's walk is logged (or streamed): the log is that one walk.
+    spread = _simulated(
+        lambda: {name: _seeds(robot, args, walks[name], opt, f.run) for name, f in results.items()}
+    )
     out = {
         "robot": robot.name,
         "total_mass_g": robot.total_mass_kg * 1e3,
@@ -110,7 +138,8 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
         "policy": args.policy,
         "seed": args.seed,
         "torque_scale": opt.torque_scale,
-        "gaits": {name: f.to_dict() for name, f in results.items()},
+        "seeds": list(_seed_list(args)),
+        "gaits": {name: {**f.to_dict(), "over_seeds": spread[name].to_dict()} for name, f in results.items()},
     }
     if args.json:
         print(dumps(tidy(out)))
@@ -120,8 +149,27 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
             f"({robot.body_mass_kg * 1e3:.1f} g body), in MuJoCo"
         )
         for name, f in results.items():
-            print(_text(name, f))
+            print(_text(name, f, spread[name]))
     return 0
+
+
+def _seed_list(args: argparse.Namespace) -> tuple[int, ...]:
+    return tuple(range(args.seed, args.seed + args.seeds))
+
+
+def _seeds(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions, first: Run) -> Seeds:
+    """The gait on every seed at dt (the first seed's run is the one already done)."""
+    return over_seeds(
+        robot,
+        walk.gait,
+        _seed_list(args),
+        velocity=walk.velocity,
+        policy=args.policy,
+        offset=walk.offset,
+        cycles=args.cycles,
+        options=opt,
+        first=first,
+    )
 
 
 def _figures(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions) -> Figures:
@@ -221,13 +269,14 @@ def _log_into(recorder: Recorder, run: Run, end: RunEnd) -> None:
 def _sweep(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk], opt: ModelOptions) -> int:
     find = body_mass_limit if args.sweep == "body-mass" else torque_limit
     results: dict[str, SweepResult] = {
-        name: find(robot, w.gait, options=opt, seed=args.seed) for name, w in walks.items()
+        name: find(robot, w.gait, options=opt, seeds=_seed_list(args)) for name, w in walks.items()
     }
     out = {
         "robot": robot.name,
         "sweep": args.sweep,
         "steps": SWEEP_STEPS,
-        "criterion": "travel >= 90 % of commanded and no fall",
+        "criterion": "travel >= 90 % of commanded and no fall, on every seed",
+        "seeds": list(_seed_list(args)),
         "dt_s": opt.timestep_s,
         "gaits": {name: r.to_dict() for name, r in results.items()},
     }
@@ -239,28 +288,54 @@ def _sweep(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk], opt: 
         print(dumps(tidy(out)))
         return 0
     what = "heaviest body that walks" if args.sweep == "body-mass" else "weakest servo that walks"
-    print(f"{robot.name}: {what} ({SWEEP_STEPS} bisection steps, travel >= 90 % and no fall)")
+    print(
+        f"{robot.name}: {what} ({SWEEP_STEPS} bisection steps, travel >= 90 % and no fall "
+        f"on every one of {args.seeds} seed{'s' if args.seeds > 1 else ''})"
+    )
     for name, r in results.items():
-        walks_at = "nothing in the range" if r.walks_at is None else f"{r.walks_at:.3g} {r.unit}"
-        fails = "" if r.fails_at is None else f" (fails at {r.fails_at:.3g})"
-        print(f"  {name:<7} {walks_at}{fails}, {r.runs} runs")
+        print(f"  {name:<7} {r.text()}; {r.runs} runs")
     return 0
 
 
-def _text(name: str, f: Figures) -> str:
+def _text(name: str, f: Figures, seeds: Seeds) -> str:
     d = f.to_dict()
+    ratio = seeds.figure("progress_ratio")
+    values = " / ".join(f"{v:.1%}" for v in ratio.values)
+    what = "travel" if f.run.commanded_travel_m > STILL_M else "turn"
+    over = (
+        f"  {f'over {len(seeds.runs)} seeds':<17}{what} {values}: mean {ratio.mean:.1%}, "
+        f"lowest {ratio.min:.1%}, spread {ratio.spread:.1%}; walks on {seeds.walks_on} of {len(seeds.runs)}"
+    )
     verdict = (
         f"FELL at t = {d['fell_t_s']:.2f} s: {d['fell_reason']}"
         if d["fell"]
         else ("walks" if d["walks"] else "falls short")
     )
     half = d["half_step"]
+    converged = "converged" if d["converged"] else "NOT converged"
+    moves = f.run.commanded_travel_m > STILL_M
+    travel = (
+        f"  travel           {d['travel_mm']:.1f} of {d['commanded_travel_mm']:.1f} mm "
+        f"= {d['travel_ratio']:.1%}, {d['lateral_mm']:+.1f} mm to its left"
+        f" (dt/2: {half['travel_mm']:.1f} mm; {converged})"
+        if moves
+        else f"  travel           none commanded; moved {d['travel_mm']:+.1f} mm, "
+        f"{d['lateral_mm']:+.1f} mm left"
+    )
+    turn = (
+        [
+            f"  turn             {d['yaw_deg']:.1f} of {d['commanded_yaw_deg']:.1f} deg "
+            f"= {d['yaw_ratio']:.1%}"
+            + ("" if moves else f" (dt/2: {half['yaw_deg']:.1f} deg; {converged})")
+        ]
+        if math.isfinite(d["yaw_ratio"])
+        else []
+    )
     return "\n".join(
         [
             f"\n{name}:",
-            f"  travel           {d['travel_mm']:.1f} of {d['commanded_travel_mm']:.1f} mm "
-            f"= {d['travel_ratio']:.1%}"
-            f" (dt/2: {half['travel_mm']:.1f} mm; {'converged' if d['converged'] else 'NOT converged'})",
+            travel,
+            *turn,
             f"  body height      mean {d['body_height_mean_mm']:.2f} mm, "
             f"lowest {d['body_height_min_mm']:.2f} mm",
             f"  attitude         roll up to {d['max_roll_deg']:.2f} deg, "
@@ -270,6 +345,7 @@ def _text(name: str, f: Figures) -> str:
             f"  margins          static min {d['min_static_margin_mm']:.2f} mm, dynamic min "
             f"{d['min_dynamic_margin_mm']:.2f} mm",
             f"  speed            {d['realtime_factor']:.1f}x real time at dt = {d['dt_s']:g} s",
-            f"  verdict          {verdict}",
+            f"  verdict          {verdict} (seed {seeds.seeds[0]})",
+            over,
         ]
     )
