@@ -177,6 +177,24 @@ def test_a_drag_past_reach_stops_short_of_the_straight_leg_and_says_so():
     assert c.move_foot(near_straight).target_reachable
 
 
+@pytest.mark.parametrize("step_mm", [0.25, 0.5, 1.0])
+def test_a_drag_stopped_on_the_straight_margin_can_come_back(step_mm):
+    # Small drag steps outward end on the margin, where FK and IK agree only to rounding:
+    # that stop must never trap the leg (every drag back and every typed target refused).
+    c = LegController(LEG)
+    start = np.array(c.pose.foot)
+    for k in range(1, 80):
+        c.drag_to(tuple(start + np.array([k * step_mm * 1e-3, 0.0, 0.0])))
+    edge = c.drag_end()
+    assert "too far from the hip" in edge.reason
+    assert math.degrees(edge.leg_margin) == pytest.approx(2.0, abs=1e-3)
+    back = c.drag_to(tuple(np.array(edge.foot) - [0.001, 0.0, 0.0]))
+    assert back.target_reachable, back.reason
+    typed = c.move_foot((0.020, edge.foot[1], edge.foot[2]))
+    assert typed.target_reachable, typed.reason
+    assert typed.foot[0] == pytest.approx(0.020, abs=1e-9)
+
+
 def test_typed_unreachable_target_keeps_the_request_in_the_status_only():
     from app.viewer.panels.motion import status_html
 

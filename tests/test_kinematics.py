@@ -236,6 +236,26 @@ def test_ik_toward_stops_at_the_boundary():
     assert not beyond.reachable
 
 
+def test_ik_toward_from_inside_the_straight_margin_may_leave_it_but_not_go_straighter():
+    from app.kinematics import straight_margin
+
+    margin = math.radians(2.0)
+    home = LEG.fk(np.zeros(4)).foot
+    hip = home / np.linalg.norm(home)
+    # Where a jog may take the leg: 1.2° short of straight, inside the margin.
+    q = np.array(LEG.ik_one(hip * (LEG.femur + LEG.tibia) * math.cos(math.radians(0.6)), 0.0).inputs)
+    st = LEG.fk(q)
+    inside = straight_margin(tuple(st.virtual), psi0=LEG.psi0)
+    assert 0.0 < inside < margin
+    inward = st.foot - 0.004 * hip
+    fraction, point = LEG.ik_toward(st.foot, inward, 0.0, near=q, leg_margin=margin)
+    assert fraction == 1.0 and point.reachable
+    outward = st.foot + 0.004 * hip
+    fraction, point = LEG.ik_toward(st.foot, outward, 0.0, near=q, leg_margin=margin)
+    assert fraction < 1.0
+    assert straight_margin(point.virtual, psi0=LEG.psi0) >= inside - 1e-9
+
+
 @pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((2, 5))])
 def test_bad_shapes_raise(bad):
     with pytest.raises(ValueError, match="shape"):

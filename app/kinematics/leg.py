@@ -499,6 +499,8 @@ class Leg:
         (a branch flip or a pass through a singularity), or that comes closer than `leg_margin`
         (rad) to the straight leg (`straight_margin`), ends the walk, and bisection between it
         and the last good sample finds the boundary. `near` are the inputs at `start_foot`.
+        A start already closer than `leg_margin` may walk away from the straight leg, never
+        toward it: the margin is then the start's own.
 
         With `leg_margin` > 0 the walk stops that far short of the straight leg, where the leg
         plane and θ3 are undefined and the force along the leg is unbounded while the Jacobian
@@ -528,8 +530,15 @@ class Leg:
         def jump(a: tuple[float, ...], b: tuple[float, ...]) -> float:
             return max(abs(x - y) for x, y in zip(a, b, strict=True))
 
+        # A walk that starts at or inside the margin (a stop on it, whose FK agrees with the IK
+        # that found it only to rounding; a jog toward the straight leg) may leave it: it only
+        # must not get straighter than it starts. Else a stop on the margin is a trap.
+        floor = leg_margin
+        if leg_margin > 0.0 and sol.reachable[0]:
+            floor = min(leg_margin, straight_margin(tuple(sol.virtual[0]), psi0=self.psi0))
+
         def fine(pt_virtual: tuple[float, ...]) -> bool:
-            return leg_margin <= 0.0 or straight_margin(pt_virtual, psi0=self.psi0) >= leg_margin
+            return floor <= 0.0 or straight_margin(pt_virtual, psi0=self.psi0) >= floor
 
         lo, good = 0.0, None
         for k in range(samples):
