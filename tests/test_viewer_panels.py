@@ -206,3 +206,77 @@ def test_plots_get_data_only_in_a_tab_that_shows_them(app):
     plots.show_plots.value = False
     assert not plots.plot_foot.visible
     app.demos.remove_plots(plots)
+
+
+def test_each_servo_hint_names_its_five_bar_and_what_it_alone_does_to_the_foot(app):
+    leg = app.controller.leg
+    # KINEMATICS.md's channel map.
+    expected = {
+        1: ("SFB-F", "a", "femur"),
+        2: ("SFB-F", "b", "femur"),
+        3: ("SFB-C", "b", "crank"),
+        4: ("SFB-C", "a", "crank"),
+    }
+    for ch, slider in enumerate(app.servos.sliders, start=1):
+        sfb, branch, link = expected[ch]
+        hint = slider.hint
+        assert f"ch{ch} turns the input shaft of {sfb}'s branch {branch}" in hint
+        assert f"steers the {link}" in hint
+        # The words agree with the leg's own FK: a small move of this channel alone, from neutral.
+        q = np.zeros(4)
+        q[ch - 1] = 1e-7
+        per_deg_mm = (leg.fk(q).foot - leg.fk(np.zeros(4)).foot) / 1e-7 * math.radians(1.0) * 1e3
+        words = (("forward", "back"), ("left", "right"), ("up", "down"))
+        for axis in np.flatnonzero(np.abs(per_deg_mm) >= 0.1 * np.max(np.abs(per_deg_mm))):
+            word = words[axis][0 if per_deg_mm[axis] > 0 else 1]
+            assert f"{word} {abs(per_deg_mm[axis]):.2f}" in hint
+
+
+def test_foot_motion_arrow_points_where_that_channel_alone_moves_the_foot(app):
+    from app.viewer.panels.view import _turn_x_to  # noqa: F401 (the arrow's own rotation is what is checked)
+
+    view, _ = app.open_tab(app.server)
+    try:
+        pose = app.controller.set_inputs(np.radians([12.0, -6.0, 9.0, -15.0]))
+        for ch in (1, 2, 3, 4):
+            view.motion.value = f"ch{ch}"
+            arrow = view._arrow
+            assert arrow is not None and arrow.visible
+            assert np.allclose(arrow.position, np.asarray(pose.foot) * 1e3)
+            w, x, y, z = arrow.wxyz
+            # Where the arrow's +x points (its rotation applied to +x).
+            pointing = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+            q = np.array(pose.inputs)
+            q[ch - 1] += 1e-6
+            moved = (app.controller.leg.fk(q).foot - np.asarray(pose.foot)) / 1e-6
+            assert np.allclose(pointing, moved / np.linalg.norm(moved), atol=1e-4)
+            assert f"ch{ch}:" in view.motion_text.content and "mm per +1°" in view.motion_text.content
+        view.motion.value = "none"
+        assert not view._arrow.visible and view.motion_text.content == ""
+    finally:
+        view.close()
+        app.controller.home()
+
+
+def test_on_a_phone_the_leg_is_framed_above_the_bottom_sheet():
+    from app.viewer.camera import SHEET, cover, fit_view
+
+    assert cover(390.0, 844.0) == (0.0, SHEET)
+    assert cover(1170.0, 2532.0) == (0.0, SHEET)  # the same phone in device pixels
+    fov, aspect = math.radians(45.0), 390.0 / 844.0
+    centre, radius = np.array([5.0, -3.0, -20.0]), 30.0
+    right, below = cover(390.0, 844.0)
+    view = fit_view((0.6, -1.0, 0.9), centre=centre, radius=radius, fov=fov, aspect=aspect, covered=right,
+                    covered_below=below)
+    d = np.subtract(view.look_at, view.position)
+    depth = np.linalg.norm(d)
+    fwd = d / depth
+    side = np.cross(fwd, (0.0, 0.0, 1.0))
+    side /= np.linalg.norm(side)
+    up = np.cross(side, fwd)
+    rel = centre - np.asarray(view.position)
+    ndc_y = float(np.dot(rel, up)) / (float(np.dot(rel, fwd)) * math.tan(fov / 2))
+    assert ndc_y == pytest.approx(below)  # the middle of the part above the sheet
+    # The whole sphere fits between the sheet's top edge and the window's.
+    half = math.asin(radius / float(np.linalg.norm(rel)))
+    assert math.tan(half) <= math.tan(fov / 2) * (1.0 - below) + 1e-9

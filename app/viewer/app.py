@@ -29,17 +29,20 @@ from app.viewer.panels.hardware import HardwarePanel
 from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
 from app.viewer.panels.plots import TabPlots
 from app.viewer.panels.readouts import ReadoutPanel
-from app.viewer.panels.view import TabView, ViewPanel
+from app.viewer.panels.view import TabView, ViewPanel, set_camera
 from app.viewer.panels.workspace import WorkspacePanel
 from app.viewer.scene import MM, LegScene
 
-__all__ = ["OPENING_FOV", "SHARED_TAB", "LegApp"]
+__all__ = ["OPENING_ASPECT", "OPENING_FOV", "SHARED_TAB", "LegApp"]
 
 SHARED_TAB = -1
 """`LegApp.tabs` key of a view opened on the server itself (every tab's)."""
 
 OPENING_FOV = math.radians(45.0)
 """Vertical field of view of a new tab: narrow enough that the hip is not distorted."""
+OPENING_ASPECT = 1.6
+"""The window the opening view is framed for (1280×800); a tab of another shape (a phone's)
+is framed again for its own canvas as it connects."""
 
 
 class LegApp:
@@ -83,7 +86,7 @@ class LegApp:
             centre=centre,
             radius=radius,
             fov=OPENING_FOV,
-            aspect=1.6,
+            aspect=OPENING_ASPECT,
             covered=covered(1280.0),
         )
         camera.look_at = opening.look_at
@@ -142,6 +145,11 @@ class LegApp:
 
     def _tab_opened(self, client: viser.ClientHandle) -> None:
         self.open_tab(client)
+        camera = client.camera
+        if camera.image_height and abs(camera.image_width / camera.image_height - OPENING_ASPECT) > 0.1:
+            # Not the window the opening view was framed for: the leg framed in the part of
+            # this canvas that the panel (a phone's bottom sheet) leaves free.
+            set_camera(camera, self.view.preset("three-quarter", camera))
 
     def _tab_closed(self, client: viser.ClientHandle) -> None:
         with self._tabs_lock:

@@ -18,11 +18,25 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["PANEL_PX", "PRESETS", "Preset", "View", "bounding_sphere", "covered", "fit_view", "preset_view"]
+__all__ = [
+    "PANEL_PX",
+    "PRESETS",
+    "SHEET",
+    "Preset",
+    "View",
+    "bounding_sphere",
+    "cover",
+    "covered",
+    "fit_view",
+    "preset_view",
+]
 
 PANEL_PX = 385.0
 """Width of viser's control panel (`control_width="large"`), which floats over the canvas's
 right edge (measured in chromium at 1280×800)."""
+SHEET = 0.6
+"""How much of a phone's height viser's bottom sheet takes when open (its `maxHeight: 60%`;
+below viser's `xs` breakpoint, 576 CSS px, the panel is that sheet)."""
 
 Preset = Literal["three-quarter", "front", "side", "top"]
 
@@ -76,6 +90,24 @@ def covered(width_px: float, *, panel_px: float = PANEL_PX) -> float:
     return panel_px / width_px if width_px > 2.0 * panel_px else 0.0
 
 
+def cover(width_px: float, height_px: float, *, panel_px: float = PANEL_PX) -> tuple[float, float]:
+    """What the panel hides of a canvas: (fraction of its width at the right, of its height at
+    the bottom).
+
+    A canvas taller than wide is a phone's: there viser's panel is a sheet over the bottom
+    (`SHEET` of the height, open as the page loads). Otherwise the panel floats at the right.
+    The page reports its canvas in device pixels, so a phone's CSS width is not known here;
+    its shape is.
+
+    Example:
+        >>> [round(c, 3) for c in cover(1280, 800)], cover(390, 844)
+        ([0.301, 0.0], (0.0, 0.6))
+    """
+    if height_px > width_px > 0.0:
+        return 0.0, SHEET
+    return covered(width_px, panel_px=panel_px), 0.0
+
+
 def fit_view(
     direction: npt.ArrayLike,
     *,
@@ -85,13 +117,15 @@ def fit_view(
     aspect: float = 1.0,
     fill: float = 0.8,
     covered: float = 0.0,
+    covered_below: float = 0.0,
 ) -> View:
     """The camera on `direction` from `centre` at which the sphere fills `fill` of the view.
 
     `fov` is the vertical field of view (rad); with `aspect` < 1 (tall) the horizontal one is
     the tighter. `covered` is the fraction of the canvas's width a panel hides at its right:
     the sphere is then fitted into the part left of it, and centred there (the camera looks
-    past the sphere's centre, to the right). Example:
+    past the sphere's centre, to the right). `covered_below` is the fraction of its height a
+    sheet hides at the bottom (a phone's): the sphere sits in the part above. Example:
         >>> v = fit_view((0, -1, 0), centre=(0, 0, 0), radius=1.0, fov=math.radians(60), fill=1.0)
         >>> round(-v.position[1], 6)
         2.0
@@ -105,13 +139,18 @@ def fit_view(
     tan_v = math.tan(0.5 * fov)
     tan_h = tan_v * aspect
     # Half the visible width, as the tangent of its half-angle; the tighter of the two fits.
-    tan_visible = min(tan_v, tan_h * (1.0 - covered))
+    tan_visible = min(tan_v * (1.0 - covered_below), tan_h * (1.0 - covered))
     distance = radius / (fill * math.sin(math.atan(tan_visible)))
     c = np.asarray(centre, dtype=float)
     right = np.cross(-d, (0.0, 0.0, 1.0))
     norm = float(np.linalg.norm(right))
-    # The visible part's centre sits `covered` of the half-width left of the canvas's centre.
-    shift = right / norm * covered * distance * tan_h if norm > 1e-9 else np.zeros(3)
+    # The visible part's centre sits `covered` of the half-width left of the canvas's centre,
+    # and `covered_below` of the half-height above it.
+    shift = np.zeros(3)
+    if norm > 1e-9:
+        right = right / norm
+        up = np.cross(right, -d)
+        shift = right * covered * distance * tan_h - up * covered_below * distance * tan_v
     look = c + shift
     return View(position=_vec3(look + distance * d), look_at=_vec3(look))
 
@@ -124,11 +163,21 @@ def preset_view(
     fov: float,
     aspect: float = 1.0,
     covered: float = 0.0,
+    covered_below: float = 0.0,
 ) -> View:
-    """A preset's camera, framing the sphere (centre, radius) left of a panel covering `covered`."""
+    """A preset's camera, framing the sphere (centre, radius) left of a panel covering `covered`
+    (and above a sheet covering `covered_below`)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown view {preset!r}; choose from {', '.join(PRESETS)}")
-    return fit_view(PRESETS[preset], centre=centre, radius=radius, fov=fov, aspect=aspect, covered=covered)
+    return fit_view(
+        PRESETS[preset],
+        centre=centre,
+        radius=radius,
+        fov=fov,
+        aspect=aspect,
+        covered=covered,
+        covered_below=covered_below,
+    )
 
 
 def _vec3(v: npt.ArrayLike) -> tuple[float, float, float]:

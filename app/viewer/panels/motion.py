@@ -10,10 +10,11 @@ import numpy as np
 import viser
 
 from app.kinematics import Leg
+from app.kinematics.channels import channel_roles, describe_motion, foot_motion
 from app.kinematics.window import theta3_window
 from app.viewer.controller import POLICIES, LegController, Policy, Pose
 
-__all__ = ["FootPanel", "ServoPanel", "Theta3Panel"]
+__all__ = ["FootPanel", "ServoPanel", "Theta3Panel", "channel_hint"]
 
 
 def _from_user(event: viser.GuiEvent) -> bool:
@@ -114,7 +115,7 @@ class ServoPanel:
                     max=round(math.degrees(float(leg.input_max[i])), 1),
                     step=0.1,
                     initial_value=0.0,
-                    hint=f"channel {i + 1} input-shaft angle (deg); the label shows its pulse",
+                    hint=channel_hint(leg, i + 1),
                 )
                 self.sliders.append(slider)
 
@@ -136,6 +137,25 @@ class ServoPanel:
             label = self._label(i, pose.pulses_us[i])
             if label != slider.label:
                 slider.label = label
+
+
+def channel_hint(leg: Leg, channel: int) -> str:
+    """What a channel's slider turns and what that alone does to the foot (at neutral).
+
+    Example:
+        >>> text = channel_hint(Leg(), 3)
+        >>> text[:64]
+        "ch3 turns the input shaft of SFB-C's branch b, the five-bar that"
+        >>> text[text.index("Alone"):text.index(" The label")]
+        'Alone, at neutral, it moves the foot back 0.22, left 0.38 mm per +1°.'
+    """
+    role = channel_roles(leg)[channel - 1]
+    steers = "the femur" if role.link == "femur" else "the crank (and the tibia through the parallelogram)"
+    motion = describe_motion(foot_motion(leg, np.zeros(4), channel))
+    return (
+        f"ch{channel} turns the input shaft of {role.sfb}'s branch {role.branch}, the five-bar that "
+        f"steers {steers}. Alone, at neutral, it moves the foot {motion}. The label shows its pulse."
+    )
 
 
 class Theta3Panel:

@@ -9,17 +9,20 @@ and keeps a refused target (the red marker) in view.
 
 from __future__ import annotations
 
+import math
+import threading
 from collections.abc import Callable
 
 import numpy as np
 import viser
 
-from app.viewer.camera import PRESETS, Preset, View, bounding_sphere, covered, fit_view, preset_view
+from app.kinematics.channels import describe_motion, foot_motion
+from app.viewer.camera import PRESETS, Preset, View, bounding_sphere, cover, fit_view, preset_view
 from app.viewer.controller import LegController, Pose
 from app.viewer.panels.workspace import CloudView, WorkspacePanel
 from app.viewer.scene import HIGHLIGHTS, MM, Highlight, LegScene
 
-__all__ = ["TabView", "ViewPanel", "set_camera"]
+__all__ = ["MOTION_CHOICES", "TabView", "ViewPanel", "lens", "set_camera"]
 
 _BUTTONS: dict[str, Preset] = {"¾ view": "three-quarter", "front": "front", "side": "side", "top": "top"}
 NO_WORKSPACE = "the workspace is still being computed (Workspace folder)"
@@ -70,7 +73,7 @@ class ViewPanel:
                 camera = event.client.camera
                 centre, radius = bounding_sphere(ws.points_free * MM)
                 direction = camera.position - camera.look_at
-                set_camera(camera, fit_view(direction, centre=centre, radius=radius, **_lens(camera)))
+                set_camera(camera, fit_view(direction, centre=centre, radius=radius, **lens(camera)))
 
     def watch(self, workspace: WorkspacePanel) -> None:
         """Frame the workspace once it is computed (the Workspace folder comes after this one)."""
@@ -91,12 +94,12 @@ class ViewPanel:
         if name not in PRESETS:
             raise ValueError(f"unknown view {name!r}")
         centre, radius = self.sphere()
-        return preset_view(name, centre=centre, radius=radius, **_lens(camera))
+        return preset_view(name, centre=centre, radius=radius, **lens(camera))
 
     def fit(self, direction: np.ndarray, camera: viser.CameraHandle) -> View:
         """The leg framed from `direction` for this client's lens and panel."""
         centre, radius = self.sphere()
-        return fit_view(direction, centre=centre, radius=radius, **_lens(camera))
+        return fit_view(direction, centre=centre, radius=radius, **lens(camera))
 
     def _workspace_ready(self) -> None:
         ready = self._workspace is not None and self._workspace.result is not None
@@ -133,7 +136,18 @@ class TabView:
             self.joint_labels = gui.add_checkbox(
                 "joint labels", False, hint="A1 hip, B1 knee, B2, C2, C1 foot"
             )
+            self.motion = gui.add_dropdown(
+                "foot motion of",
+                MOTION_CHOICES,
+                initial_value="none",
+                hint="an arrow at the foot: where it goes when this channel alone turns by +1° "
+                "(from the leg's Jacobian at the pose shown)",
+            )
+            self.motion_text = gui.add_html("")
             self.clouds = CloudView(target, workspace, controller)
+        self._controller = controller
+        self._motion_lock = threading.Lock()
+        self._arrow: viser.ArrowsHandle | None = None
 
         @self.highlight.on_update
         def _(_: viser.GuiEvent) -> None:
@@ -144,15 +158,78 @@ class TabView:
         def _(_: viser.GuiEvent) -> None:
             scene.show_joint_labels(bool(self.joint_labels.value), client=client)
 
+        @self.motion.on_update
+        def _(_: viser.GuiEvent) -> None:
+            with controller.lock:
+                self._show_motion(controller.pose)
+
+    @property
+    def motion_channel(self) -> int | None:
+        """The channel whose foot motion the arrow shows (None: no arrow)."""
+        value = self.motion.value
+        return int(value[2:]) if value in MOTION_CHOICES[1:] else None
+
     def show(self, pose: Pose) -> None:
-        """Follow the pose where this tab's view depends on it (the current-θ3 slice)."""
+        """Follow the pose where this tab's view depends on it (the current-θ3 slice, the arrow)."""
         self.clouds.show(pose)
+        if self.motion_channel is not None:
+            self._show_motion(pose)
+
+    def _show_motion(self, pose: Pose) -> None:
+        channel = self.motion_channel
+        with self._motion_lock:
+            if channel is None:
+                if self._arrow is not None:
+                    self._arrow.visible = False
+                if self.motion_text.content:
+                    self.motion_text.content = ""
+                return
+            v = foot_motion(self._controller.leg, pose.inputs, channel)
+            speed = float(np.linalg.norm(v))
+            text = f'<div style="font-size:13px">ch{channel}: {describe_motion(v)}</div>'
+            if text != self.motion_text.content:
+                self.motion_text.content = text
+            if speed < 1e-9:
+                if self._arrow is not None:
+                    self._arrow.visible = False
+                return
+            if self._arrow is None:
+                reach_mm = (self._controller.leg.femur + self._controller.leg.tibia) * MM
+                self._arrow = self._target.scene.add_arrows(
+                    "/foot_motion",
+                    points=np.array([[[0.0, 0.0, 0.0], [ARROW_LENGTH * reach_mm, 0.0, 0.0]]]),
+                    colors=ARROW_COLOUR,
+                    shaft_radius=0.008 * reach_mm,
+                    head_radius=0.02 * reach_mm,
+                    head_length=0.06 * reach_mm,
+                )
+            self._arrow.position = tuple(c * MM for c in pose.foot)
+            self._arrow.wxyz = _turn_x_to(v / speed)
+            self._arrow.visible = True
 
     def close(self) -> None:
         """The tab has gone: forget its variants and stop listening."""
         self.clouds.close()
         if self._client is not None:
             self._scene.forget(self._client.client_id)
+
+
+MOTION_CHOICES = ("none", "ch1", "ch2", "ch3", "ch4")
+ARROW_LENGTH = 0.25
+"""The foot-motion arrow's length, as a fraction of the leg's reach (it shows a direction)."""
+ARROW_COLOUR = (200, 40, 160)
+
+
+def _turn_x_to(u: np.ndarray) -> tuple[float, float, float, float]:
+    """The (w, x, y, z) quaternion that turns +x onto the unit vector `u`."""
+    x = np.array([1.0, 0.0, 0.0])
+    c = float(np.dot(x, u))
+    if c < -1.0 + 1e-12:
+        return (0.0, 0.0, 0.0, 1.0)  # half a turn about z
+    axis = np.cross(x, u)
+    w = math.sqrt(0.5 * (1.0 + c))
+    axis = axis / (2.0 * w)
+    return (w, float(axis[0]), float(axis[1]), float(axis[2]))
 
 
 def _enclose(
@@ -166,6 +243,9 @@ def _enclose(
     return centre + (point - centre) * ((r - radius) / d), r
 
 
-def _lens(camera: viser.CameraHandle) -> dict[str, float]:
-    aspect = camera.image_width / camera.image_height if camera.image_height else 1.0
-    return {"fov": float(camera.fov), "aspect": aspect, "covered": covered(float(camera.image_width))}
+def lens(camera: viser.CameraHandle) -> dict[str, float]:
+    """A client's lens and what its panel hides of the canvas (`fit_view`'s keywords)."""
+    width, height = float(camera.image_width), float(camera.image_height)
+    aspect = width / height if height else 1.0
+    right, below = cover(width, height)
+    return {"fov": float(camera.fov), "aspect": aspect, "covered": right, "covered_below": below}

@@ -1,0 +1,99 @@
+"""The first minute in the page, as a new user meets it: a real pointer, a reload, a phone.
+
+One server for the module; each test opens its own page (a reload, or a phone-sized context
+with touch) and drives it the way a person does: real pointer and touch events on the gizmo
+at its projected place on the screen, not messages sent for it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from pages import close_notifications, open_app, wait_until
+
+from app.kinematics import Leg
+from app.viewer.serve import start
+
+pytestmark = pytest.mark.browser
+
+_PROJECT = """(points) => {
+  const m = window.__viserMutable, camera = m.camera;
+  const canvas = m.canvas || document.querySelector('canvas');
+  const rect = canvas.getBoundingClientRect();
+  camera.updateMatrixWorld();
+  const root = m.nodeRefFromName[''];
+  root.updateMatrixWorld(true);
+  return points.map(p => {
+    const v = root.localToWorld(new camera.position.constructor(p[0], p[1], p[2])).project(camera);
+    return [rect.left + (v.x + 1) / 2 * rect.width, rect.top + (1 - v.y) / 2 * rect.height];
+  });
+}"""
+
+
+def _screen(page, points_mm) -> np.ndarray:
+    """Where scene points (mm) are on the page (CSS px), through the page's own camera."""
+    return np.array(page.evaluate(_PROJECT, [[float(c) for c in p] for p in points_mm]))
+
+
+def _settled(page, app) -> None:
+    """Wait until the page's camera has stopped moving (a framing on connect animates)."""
+    last = [None]
+
+    def still() -> bool:
+        time.sleep(0.4)
+        now = _screen(page, [np.array(app.controller.pose.foot) * 1e3])
+        done = last[0] is not None and np.allclose(now, last[0], atol=0.5)
+        last[0] = now
+        return done
+
+    wait_until(still, timeout=60.0)
+
+
+@pytest.fixture(scope="module")
+def app() -> Iterator[object]:
+    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=False)
+    yield leg_app
+    leg_app.close()
+
+
+def test_reload_mid_drag_at_the_edge_then_drag_back_and_type(browser, app):
+    app.controller.home()
+    page = browser.new_page()
+    try:
+        open_app(page, app.server.url())
+        close_notifications(page)
+        _settled(page, app)
+        foot = np.array(app.controller.pose.foot) * 1e3
+        # The gizmo's x arrow, grabbed near its middle and pulled far past the edge of reach.
+        grab, far = _screen(page, [foot + np.array([8.0, 0, 0]), foot + np.array([60.0, 0, 0])])
+        page.mouse.move(*grab)
+        page.mouse.down()
+        page.mouse.move(*far, steps=40)  # small steps, as a hand's: the leg stops on the margin
+        wait_until(lambda: "too far from the hip" in app.controller.pose.reason)
+        edge = np.array(app.controller.pose.foot) * 1e3
+        page.reload()  # mid-drag: the button is still down
+        open_app(page, app.server.url())
+        page.mouse.up()
+        close_notifications(page)
+        _settled(page, app)
+        assert not app.scene._dragging  # the closed tab's drag ended with it
+        # Drag back inward with the pointer: the leg follows.
+        grab, inward = _screen(page, [edge + np.array([8.0, 0, 0]), edge])
+        page.mouse.move(*grab)
+        page.mouse.down()
+        page.mouse.move(*inward, steps=10)
+        page.mouse.up()
+        wait_until(lambda: app.controller.pose.foot[0] * 1e3 < edge[0] - 2.0)
+        assert app.controller.pose.target_reachable, app.controller.pose.reason
+        # And x = 20 typed in its field is taken.
+        uuid = page.locator("label", has_text="x (mm)").first.get_attribute("for")
+        page.locator(f'[id="{uuid}"]').fill("20")
+        wait_until(lambda: abs(app.controller.pose.foot[0] - 0.020) < 1e-6)
+        assert app.controller.pose.target_reachable
+        page.get_by_text("● target reachable").wait_for()
+    finally:
+        page.close()
+        app.controller.home()
