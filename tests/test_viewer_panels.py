@@ -65,16 +65,24 @@ def test_free_cloud_coloured_by_each_metric_with_its_legend(app, clouds):
         assert spec.unit in clouds.legend.content
         lo, hi = int(np.argmin(values)), int(np.argmax(values))
         if not spec.symmetric:
-            # By rank: the lowest and highest points get the bar's ends, the median its middle,
-            # and the legend says so.
-            bar = workspace.quantile_bar(values, metric)
+            # By rank among what is seen (the cloud's outside): the lowest and highest points
+            # get the bar's ends, and the legend says so, with the values at 10, 50 and 90 %.
+            seen = workspace.shell(panel._ws)
+            bar = workspace.quantile_bar(values[seen], metric)
             # (equal values share their mean rank, so a tie at an end sits just inside it)
             assert np.abs(cloud.colors[lo].astype(int) - bar.colours[0]).max() <= 8
             assert np.abs(cloud.colors[hi].astype(int) - bar.colours[-1]).max() <= 8
-            assert "by rank" in clouds.legend.content
-            # Skewed data spans the palette: a fifth of the points in each fifth of the map.
-            dark = (cloud.colors.astype(int).sum(axis=1) < bar.colours[6].astype(int).sum()).mean()
-            assert 0.1 < dark < 0.35
+            assert "by rank" in clouds.legend.content and "10 %, 50 %, 90 %" in clouds.legend.content
+            for label in bar.tick_labels:
+                assert label in clouds.legend.content
+            # The colour histogram of the points shown is spread: each quarter of the colour
+            # map holds about a quarter of the outside points (each colour traced back to its
+            # place on the bar).
+            shown = cloud.colors[seen].astype(int)
+            samples = workspace.quantile_bar(values[seen], metric, samples=256).colours.astype(int)
+            place = np.argmin(np.abs(shown[:, None, :] - samples[None, :, :]).sum(axis=2), axis=1) / 255
+            quarters = np.histogram(place, bins=4, range=(0.0, 1.0))[0] / len(place)
+            assert quarters.min() > 0.15, (metric, quarters)
     # One cloud at a time: switching hides the free one; every cloud has its legend.
     clouds.cloud.value = CLOUDS["fixed"]
     assert not clouds._clouds["free"].visible and clouds._clouds["fixed"].visible

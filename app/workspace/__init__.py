@@ -76,6 +76,7 @@ from app.workspace.display import (
     boundary_mesh,
     export_ply,
     legend,
+    shell,
     slice_at,
     theta3_colours,
 )
@@ -123,6 +124,7 @@ __all__ = [
     "point_values",
     "quantile_bar",
     "quantile_colours",
+    "shell",
     "slice_at",
     "start",
     "step_range",

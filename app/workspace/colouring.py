@@ -34,6 +34,7 @@ from app.workspace.result import Array, Workspace
 
 __all__ = [
     "METRICS",
+    "RANK_TICKS",
     "ColourBar",
     "Metric",
     "MetricSpec",
@@ -92,8 +93,10 @@ class ColourBar:
     high: float
     tick_labels: tuple[str, ...]
     by_rank: bool = False
-    """Colours by rank (quantiles): equal lengths of the bar hold equal numbers of points, and
-    the ticks are the values at 0, 25, 50, 75 and 100 % of the points."""
+    """Colours by rank (quantiles): equal lengths of the bar hold equal numbers of the points
+    shown, and the ticks are the values at `tick_at` of them."""
+    tick_at: tuple[float, ...] = ()
+    """Where along the bar (0..1) each tick label sits; empty: evenly from end to end."""
 
 
 def point_values(ws: Workspace, leg: Leg, metric: Metric, *, theta3_step: float = math.radians(5.0)) -> Array:
@@ -189,9 +192,13 @@ def _tick(value: float, digits: int) -> str:
     return text[1:] if text.startswith("-") and float(text) == 0.0 else text
 
 
-def quantile_colours(values: npt.ArrayLike, metric: Metric) -> npt.NDArray[np.uint8]:
-    """RGB (N, 3) uint8 by each value's rank: the colour map spans the points evenly, however
-    skewed the values (the downward force is 0.33–1.78 N, but half of the points lie below 0.4 N).
+def quantile_colours(
+    values: npt.ArrayLike, metric: Metric, *, reference: npt.ArrayLike | None = None
+) -> npt.NDArray[np.uint8]:
+    """RGB (N, 3) uint8 by each value's rank among `reference` (default: the values): the
+    colour map spans the reference points evenly, however skewed the values (the downward
+    force is 0.33–1.78 N, but half of the points lie below 0.4 N). Pass the points a viewer
+    sees (the cloud's outside, `display.shell`) as the reference, and what is seen is spread.
 
     Example:
         >>> c = quantile_colours([0.30, 0.31, 0.32, 1.8], "force")
@@ -201,35 +208,40 @@ def quantile_colours(values: npt.ArrayLike, metric: Metric) -> npt.NDArray[np.ui
     from cmap import Colormap
 
     v = np.asarray(values, dtype=float).reshape(-1)
-    finite = np.isfinite(v)
+    ref = v if reference is None else np.asarray(reference, dtype=float).reshape(-1)
+    ref = np.sort(ref[np.isfinite(ref)])
     rank = np.zeros(len(v))
-    if finite.sum() > 1:
-        # Equal values share a rank (their mean), so a plateau is one colour.
-        order = np.argsort(v[finite], kind="stable")
-        sorted_v = v[finite][order]
-        first = np.searchsorted(sorted_v, sorted_v, side="left")
-        last = np.searchsorted(sorted_v, sorted_v, side="right") - 1
-        r = np.empty(len(order))
-        r[order] = 0.5 * (first + last) / (len(order) - 1)
-        rank[finite] = r
+    finite = np.isfinite(v)
+    if len(ref) > 1:
+        # The mid-rank of each value among the reference: equal values share one colour.
+        first = np.searchsorted(ref, v[finite], side="left")
+        last = np.searchsorted(ref, v[finite], side="right")
+        rank[finite] = np.clip((0.5 * (first + last) - 0.5) / (len(ref) - 1), 0.0, 1.0)
     rgba = np.asarray(Colormap(METRICS[metric].cmap)(rank))
     return np.round(rgba[:, :3] * 255.0).astype(np.uint8)
 
 
-def quantile_bar(values: npt.ArrayLike, metric: Metric, *, samples: int = 32) -> ColourBar:
-    """The legend for `quantile_colours`: ticks are the values at 0, 25, 50, 75 and 100 %.
+RANK_TICKS = (10.0, 50.0, 90.0)
+"""Where a by-rank legend labels its bar (% of the reference points below)."""
+
+
+def quantile_bar(
+    values: npt.ArrayLike, metric: Metric, *, samples: int = 32, ticks: tuple[float, ...] = RANK_TICKS
+) -> ColourBar:
+    """The legend for `quantile_colours(..., reference=values)`: the ticks are the values at
+    `ticks` % of the points (the bar is linear in rank, so each sits `ticks` % along it).
 
     Example:
         >>> bar = quantile_bar(np.linspace(1.0, 5.0, 101), "force")
-        >>> bar.tick_labels, bar.by_rank
-        (('1.00N', '2.00N', '3.00N', '4.00N', '5.00N'), True)
+        >>> bar.tick_labels, bar.tick_at, bar.by_rank
+        (('1.40N', '3.00N', '4.60N'), (0.1, 0.5, 0.9), True)
     """
     from cmap import Colormap
 
     spec = METRICS[metric]
     v = np.asarray(values, dtype=float).reshape(-1)
     v = v[np.isfinite(v)]
-    qs = np.percentile(v, [0, 25, 50, 75, 100]) if len(v) else np.zeros(5)
+    qs = np.percentile(v, [0.0, *ticks, 100.0]) if len(v) else np.zeros(len(ticks) + 2)
     digits = 2 if spec.unit == "N" else 0
     rgba = np.asarray(Colormap(spec.cmap)(np.linspace(0.0, 1.0, samples)))
     return ColourBar(
@@ -237,6 +249,7 @@ def quantile_bar(values: npt.ArrayLike, metric: Metric, *, samples: int = 32) ->
         colours=np.round(rgba[:, :3] * 255.0).astype(np.uint8),
         low=float(qs[0]),
         high=float(qs[-1]),
-        tick_labels=tuple(_tick(float(q), digits) + spec.unit for q in qs),
+        tick_labels=tuple(_tick(float(q), digits) + spec.unit for q in qs[1:-1]),
         by_rank=True,
+        tick_at=tuple(t / 100.0 for t in ticks),
     )

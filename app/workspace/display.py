@@ -1,4 +1,5 @@
-"""Showing a workspace: θ3 slices, θ3 colours and their legend, boundary surfaces, PLY files."""
+"""Showing a workspace: θ3 slices, θ3 colours and their legend, the cloud's outside, boundary
+surfaces, PLY files."""
 
 from __future__ import annotations
 
@@ -117,6 +118,29 @@ def _dense(ws: Workspace, which: str) -> tuple[npt.NDArray[np.bool_], npt.NDArra
     vol = np.zeros(tuple(idx.max(axis=0) - lo + 2), dtype=bool)
     vol[tuple((idx - lo).T)] = True
     return vol, lo
+
+
+def shell(ws: Workspace, *, which: Literal["free", "fixed"] = "free") -> npt.NDArray[np.bool_]:
+    """Which points of the cloud (N,) lie on its outside: a grid neighbour (of six) is empty.
+
+    These are the points a viewer sees of a dense cloud; the inside is hidden behind them.
+
+    Example:
+        >>> from app.workspace import compute
+        >>> ws = compute(Leg(), step=2e-3)
+        >>> outside = shell(ws)
+        >>> bool(0 < outside.sum() < len(outside))
+        True
+    """
+    vol, lo = _dense(ws, which)
+    idx = (ws.index_free if which == "free" else ws.index_free[ws.fixed]).astype(np.int64) - lo
+    out = np.zeros(len(idx), dtype=bool)
+    for axis in range(3):
+        for step in (-1, 1):
+            n = idx.copy()
+            n[:, axis] += step
+            out |= ~vol[tuple(n.T)]
+    return out
 
 
 def boundary_mesh(ws: Workspace, *, which: Literal["free", "fixed"] = "free") -> trimesh.Trimesh:

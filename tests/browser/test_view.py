@@ -193,7 +193,8 @@ def test_free_cloud_coloured_by_force_with_its_legend(page, app):
     img = _canvas(page)
     # viridis at both ends: dark purple (weak) and yellow (strong) points on the canvas.
     assert _count(img, (68, 1, 84), tol=30) > 50 and _count(img, (253, 231, 37), tol=40) > 50
-    bar = workspace.quantile_bar(app.workspace._values["force"], "force")
+    seen = workspace.shell(app.workspace._ws)  # the legend ranks the points on the cloud's outside
+    bar = workspace.quantile_bar(app.workspace._values["force"][seen], "force")
     legend = page.get_by_text(title).locator("xpath=..").inner_text()
     assert bar.tick_labels[0] in legend and bar.tick_labels[-1] in legend and "by rank" in legend
     # The legend is in view with the cloud, without scrolling the panel.

@@ -204,6 +204,7 @@ class CloudView:
         self._clouds: dict[str, viser.PointCloudHandle] = {}
         self._surface: viser.MeshHandle | None = None
         self._surface_of: workspace.Workspace | None = None
+        self._outside_of: tuple[workspace.Workspace, np.ndarray] | None = None
         gui = target.gui
         self.cloud = gui.add_dropdown(
             "cloud", tuple(CLOUDS.values()), initial_value=CLOUDS["none"], hint="one point cloud at a time"
@@ -277,8 +278,11 @@ class CloudView:
                 cloud = (ws.points_free, workspace.colours(values, metric, low=low, high=high))
                 legend = _legend_html(workspace.colour_bar(metric, low, high))
             else:
-                cloud = (ws.points_free, workspace.quantile_colours(values, metric))
-                legend = _legend_html(workspace.quantile_bar(values, metric))
+                # By rank among the points on the cloud's outside: those are what a tab sees
+                # (the inside is hidden behind them), so its colours spread across the bar.
+                seen = values[self._outside(ws)]
+                cloud = (ws.points_free, workspace.quantile_colours(values, metric, reference=seen))
+                legend = _legend_html(workspace.quantile_bar(seen, metric))
         elif which == "fixed":
             cloud = (ws.points_fixed, np.array(FIXED_RGB, dtype=np.uint8))
             legend = _swatch(FIXED_RGB, f"reachable with θ3 fixed: {ws.v_fixed_mm3:,.0f} mm³")
@@ -329,6 +333,11 @@ class CloudView:
         self._surface.opacity = opacity
         self._surface.visible = True
 
+    def _outside(self, ws: workspace.Workspace) -> np.ndarray:
+        if self._outside_of is None or self._outside_of[0] is not ws:
+            self._outside_of = (ws, workspace.shell(ws))
+        return self._outside_of[1]
+
     def _slice(self, ws: workspace.Workspace) -> np.ndarray:
         theta3 = self._controller.pose.theta3
         self._slice_theta3 = theta3
@@ -365,15 +374,27 @@ def _swatch(rgb: tuple[int, int, int], text: str) -> str:
 
 def _legend_html(lg: workspace.ColourBar) -> str:
     stops = ", ".join(f"rgb({r},{g},{b})" for r, g, b in lg.colours)
-    ticks = "".join(f"<span>{html.escape(t)}</span>" for t in lg.tick_labels)
+    if lg.tick_at:
+        # Each tick under its place on the bar (the bar is linear in rank).
+        marks = "".join(
+            f"<span style='position:absolute;left:{100 * at:.0f}%;transform:translateX(-50%)'>"
+            f"{html.escape(t)}</span>"
+            for t, at in zip(lg.tick_labels, lg.tick_at, strict=True)
+        )
+        ticks = f'<div style="position:relative;height:1.3em;font-size:0.8em">{marks}</div>'
+    else:
+        spans = "".join(f"<span>{html.escape(t)}</span>" for t in lg.tick_labels)
+        ticks = f'<div style="display:flex;justify-content:space-between;font-size:0.8em">{spans}</div>'
     how = (
-        "<div style='font-size:0.75em;color:#555'>colour by rank: each quarter of the bar holds a "
-        "quarter of the points; ticks at 0, 25, 50, 75, 100 %</div>"
+        "<div style='font-size:0.75em;color:#555'>by rank among the points on the cloud's outside "
+        "(what is seen): "
+        + ", ".join(f"{100 * at:.0f} %" for at in lg.tick_at)
+        + " of them lie below the ticks</div>"
         if lg.by_rank
         else ""
     )
     return (
         f'<div style="font-size:0.8em">{html.escape(lg.title)}</div>'
         f'<div style="height:12px;border-radius:3px;background:linear-gradient(to right, {stops})"></div>'
-        f'<div style="display:flex;justify-content:space-between;font-size:0.8em">{ticks}</div>{how}'
+        f"{ticks}{how}"
     )
