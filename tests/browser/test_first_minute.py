@@ -97,3 +97,42 @@ def test_reload_mid_drag_at_the_edge_then_drag_back_and_type(browser, app):
     finally:
         page.close()
         app.controller.home()
+
+
+def test_on_a_phone_the_leg_gizmo_and_estop_are_on_screen_and_a_touch_drag_moves_the_foot(browser, app):
+    app.controller.home()
+    page = browser.new_page()
+    page.set_viewport_size({"width": 390, "height": 844})
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 1})
+
+    def touch(kind: str, at: np.ndarray | None = None) -> None:
+        # One touch event through chromium's own input pipeline, as a finger makes it.
+        points = [] if at is None else [{"x": float(at[0]), "y": float(at[1]), "id": 1}]
+        cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+
+    try:
+        open_app(page, app.server.url())
+        close_notifications(page)
+        _settled(page, app)
+        estop = page.get_by_role("button", name="E-STOP").bounding_box()
+        assert estop is not None and estop["y"] >= 0 and estop["y"] + estop["height"] <= 844
+        sheet_top = estop["y"]
+        pose = app.controller.pose
+        leg = app.scene.leg_sphere(pose.inputs)[0]
+        foot = np.array(pose.foot) * 1e3
+        gizmo_tip = foot + np.array([0.3 * 50.0, 0.0, 0.0])  # the gizmo's x arrow (scale 0.3 × reach)
+        for x, y in _screen(page, [np.zeros(3), leg, foot, gizmo_tip]):
+            # The hip, the leg's middle, the foot and the gizmo: on screen, above the sheet.
+            assert 0 <= x <= 390 and 0 <= y <= sheet_top, (x, y)
+        # A finger on the gizmo's x arrow drags the foot forward.
+        grab, to = _screen(page, [foot + np.array([8.0, 0, 0]), foot + np.array([12.0, 0, 0])])
+        touch("touchStart", grab)
+        for k in range(1, 9):
+            touch("touchMove", grab + (to - grab) * k / 8)
+        touch("touchEnd")
+        wait_until(lambda: app.controller.pose.foot[0] * 1e3 > foot[0] + 1.0)
+        assert app.controller.pose.target_reachable
+    finally:
+        page.close()
+        app.controller.home()

@@ -102,6 +102,36 @@ def _choose_gait(page, name: str) -> None:
     page.get_by_role("option", name=name, exact=True).click()
 
 
+_PROJECT = """([hips, feet]) => {
+  const m = window.__viserMutable, camera = m.camera;
+  const rect = (m.canvas || document.querySelector('canvas')).getBoundingClientRect();
+  camera.updateMatrixWorld();
+  const body = m.nodeRefFromName['BODY_NODE'], world = m.nodeRefFromName['/world'];
+  body.updateMatrixWorld(true);
+  world.updateMatrixWorld(true);
+  const V = camera.position.constructor;
+  const at = (node, p) => {
+    const v = node.localToWorld(new V(p[0], p[1], p[2])).project(camera);
+    return [rect.left + (v.x + 1) / 2 * rect.width, rect.top + (1 - v.y) / 2 * rect.height];
+  };
+  return [...hips.map(p => at(body, p)), ...feet.map(p => at(world, p))];
+}""".replace("BODY_NODE", BODY)
+
+
+def test_opening_view_frames_the_robot_beside_the_panel(page, app):
+    """Every hip and foot is on the canvas, in the part the 385-px panel leaves free."""
+    client = next(iter(app.server.get_clients().values()))
+    expected = app.opening_view(client.camera)
+    _wait_until(lambda: np.allclose(client.camera.look_at, expected.look_at, atol=0.5), what="the framing")
+    time.sleep(1.0)  # drawn
+    tick = app.controller.frame.tick
+    hips = (app.robot.mount_position * 1e3).tolist()
+    feet = (tick.solution.feet_world * 1e3).tolist()
+    width, height = page.viewport_size["width"], page.viewport_size["height"]
+    for x, y in page.evaluate(_PROJECT, [hips, feet]):
+        assert 0 <= x <= width - 385 and 0 <= y <= height, (x, y)
+
+
 @pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
 def test_each_gait_walks_in_the_page(page, app, gait):
     app.controller.reset_pose()

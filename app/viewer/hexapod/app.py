@@ -23,12 +23,14 @@ import viser
 from app.hardware.observer import BoardObserver
 from app.hexapod.robot import Robot
 from app.model import resolve_urdf
+from app.viewer.camera import View, bounding_sphere, fit_view
 from app.viewer.hexapod.controller import MARGIN_LOW_M, HexapodController, HexFrame
 from app.viewer.hexapod.hardware import HexHardwarePanel
 from app.viewer.hexapod.links import LinkChain
 from app.viewer.hexapod.panels import GaitPanel, PlotPanel, PosePanel, StatusPanel
 from app.viewer.hexapod.physics import PhysicsView
 from app.viewer.hexapod.scene import HexapodScene, ScenePose
+from app.viewer.panels.view import lens, set_camera
 from app.viewer.scene import MM
 
 __all__ = ["HexapodApp", "mount_matrices"]
@@ -73,6 +75,7 @@ class HexapodApp:
         server.initial_camera.position = (1.45 * radius_mm, -1.9 * radius_mm, 0.95 * radius_mm + height_mm)
         server.initial_camera.near = 1.0
         server.initial_camera.far = 100.0 * radius_mm
+        self._opening_direction = np.subtract(server.initial_camera.position, server.initial_camera.look_at)
 
         self.scene = HexapodScene(
             server,
@@ -95,6 +98,23 @@ class HexapodApp:
         )
         self._stop = threading.Event()
         self.controller.subscribe(self._show)
+        server.on_client_connect(self._tab_opened)
+
+    def robot_sphere(self) -> tuple[np.ndarray, float]:
+        """Centre and radius (mm) of a sphere round the standing robot: its hips and its feet."""
+        tick = self.controller.frame.tick
+        hips = tick.pose.matrix()[:3, :3] @ self.robot.mount_position.T + tick.pose.matrix()[:3, 3:4]
+        points = np.vstack([hips.T, tick.solution.feet_world]) * MM
+        return bounding_sphere(points)
+
+    def opening_view(self, camera: viser.CameraHandle) -> View:
+        """The opening direction, the robot framed in the part of this tab's canvas that the
+        panel leaves free (at the right, or above a phone's bottom sheet)."""
+        centre, radius = self.robot_sphere()
+        return fit_view(self._opening_direction, centre=centre, radius=radius, **lens(camera))
+
+    def _tab_opened(self, client: viser.ClientHandle) -> None:
+        set_camera(client.camera, self.opening_view(client.camera))
 
     def _on_pose_drag(self, phase: str, body_world: np.ndarray) -> None:
         if phase == "end":
