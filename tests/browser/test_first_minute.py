@@ -66,14 +66,25 @@ def test_reload_mid_drag_at_the_edge_then_drag_back_and_type(browser, app):
         open_app(page, app.server.url())
         close_notifications(page)
         _settled(page, app)
-        foot = np.array(app.controller.pose.foot) * 1e3
-        # The gizmo's x arrow, grabbed near its middle and pulled far past the edge of reach.
-        grab, far = _screen(page, [foot + np.array([8.0, 0, 0]), foot + np.array([60.0, 0, 0])])
+        # A slow hand's drag forward, past the edge of reach, in half-millimetre steps: the leg
+        # stops on the straight-leg margin (the page's own pointer events come as the browser
+        # batches them, so the steps that end there are made here, as the gizmo sends them).
+        start = np.array(app.controller.pose.foot)
+        for k in range(1, 40):
+            app.controller.drag_to(start + np.array([k * 0.5e-3, 0.0, 0.0]))
+        app.controller.drag_end()
+        app.scene.drag_ended(app.controller.pose)
+        edge = np.array(app.controller.pose.foot) * 1e3
+        assert "too far from the hip" in app.controller.pose.reason
+        _settled(page, app)
+        # The hand goes on pulling the gizmo's x arrow outward with the pointer: the leg stays.
+        grab, far = _screen(page, [edge + np.array([8.0, 0, 0]), edge + np.array([30.0, 0, 0])])
         page.mouse.move(*grab)
         page.mouse.down()
-        page.mouse.move(*far, steps=40)  # small steps, as a hand's: the leg stops on the margin
-        wait_until(lambda: "too far from the hip" in app.controller.pose.reason)
-        edge = np.array(app.controller.pose.foot) * 1e3
+        page.mouse.move(*far, steps=10)
+        wait_until(lambda: app.scene._dragging)
+        time.sleep(0.5)
+        assert np.allclose(app.controller.pose.foot, edge / 1e3, atol=1e-5)
         page.reload()  # mid-drag: the button is still down
         open_app(page, app.server.url())
         page.mouse.up()

@@ -215,9 +215,10 @@ class TabView:
 
 
 MOTION_CHOICES = ("none", "ch1", "ch2", "ch3", "ch4")
-ARROW_LENGTH = 0.25
+ARROW_LENGTH = 0.4
 """The foot-motion arrow's length, as a fraction of the leg's reach (it shows a direction)."""
-ARROW_COLOUR = (200, 40, 160)
+ARROW_COLOUR = (90, 30, 170)
+"""Violet: apart from the gizmo's red, green and blue and the trail's orange."""
 
 
 def _turn_x_to(u: np.ndarray) -> tuple[float, float, float, float]:
