@@ -65,16 +65,24 @@ def test_free_cloud_coloured_by_each_metric_with_its_legend(app, clouds):
         assert spec.unit in clouds.legend.content
         lo, hi = int(np.argmin(values)), int(np.argmax(values))
         if not spec.symmetric:
-            # By rank: the lowest and highest points get the bar's ends, the median its middle,
-            # and the legend says so.
-            bar = workspace.quantile_bar(values, metric)
+            # By rank among what is seen (the cloud's outside): the lowest and highest points
+            # get the bar's ends, and the legend says so, with the values at 10, 50 and 90 %.
+            seen = workspace.shell(panel._ws)
+            bar = workspace.quantile_bar(values[seen], metric)
             # (equal values share their mean rank, so a tie at an end sits just inside it)
             assert np.abs(cloud.colors[lo].astype(int) - bar.colours[0]).max() <= 8
             assert np.abs(cloud.colors[hi].astype(int) - bar.colours[-1]).max() <= 8
-            assert "by rank" in clouds.legend.content
-            # Skewed data spans the palette: a fifth of the points in each fifth of the map.
-            dark = (cloud.colors.astype(int).sum(axis=1) < bar.colours[6].astype(int).sum()).mean()
-            assert 0.1 < dark < 0.35
+            assert "by rank" in clouds.legend.content and "10 %, 50 %, 90 %" in clouds.legend.content
+            for label in bar.tick_labels:
+                assert label in clouds.legend.content
+            # The colour histogram of the points shown is spread: each quarter of the colour
+            # map holds about a quarter of the outside points (each colour traced back to its
+            # place on the bar).
+            shown = cloud.colors[seen].astype(int)
+            samples = workspace.quantile_bar(values[seen], metric, samples=256).colours.astype(int)
+            place = np.argmin(np.abs(shown[:, None, :] - samples[None, :, :]).sum(axis=2), axis=1) / 255
+            quarters = np.histogram(place, bins=4, range=(0.0, 1.0))[0] / len(place)
+            assert quarters.min() > 0.15, (metric, quarters)
     # One cloud at a time: switching hides the free one; every cloud has its legend.
     clouds.cloud.value = CLOUDS["fixed"]
     assert not clouds._clouds["free"].visible and clouds._clouds["fixed"].visible
@@ -206,3 +214,77 @@ def test_plots_get_data_only_in_a_tab_that_shows_them(app):
     plots.show_plots.value = False
     assert not plots.plot_foot.visible
     app.demos.remove_plots(plots)
+
+
+def test_each_servo_hint_names_its_five_bar_and_what_it_alone_does_to_the_foot(app):
+    leg = app.controller.leg
+    # KINEMATICS.md's channel map.
+    expected = {
+        1: ("SFB-F", "a", "femur"),
+        2: ("SFB-F", "b", "femur"),
+        3: ("SFB-C", "b", "crank"),
+        4: ("SFB-C", "a", "crank"),
+    }
+    for ch, slider in enumerate(app.servos.sliders, start=1):
+        sfb, branch, link = expected[ch]
+        hint = slider.hint
+        assert f"ch{ch} turns the input shaft of {sfb}'s branch {branch}" in hint
+        assert f"steers the {link}" in hint
+        # The words agree with the leg's own FK: a small move of this channel alone, from neutral.
+        q = np.zeros(4)
+        q[ch - 1] = 1e-7
+        per_deg_mm = (leg.fk(q).foot - leg.fk(np.zeros(4)).foot) / 1e-7 * math.radians(1.0) * 1e3
+        words = (("forward", "back"), ("left", "right"), ("up", "down"))
+        for axis in np.flatnonzero(np.abs(per_deg_mm) >= 0.1 * np.max(np.abs(per_deg_mm))):
+            word = words[axis][0 if per_deg_mm[axis] > 0 else 1]
+            assert f"{word} {abs(per_deg_mm[axis]):.2f}" in hint
+
+
+def test_foot_motion_arrow_points_where_that_channel_alone_moves_the_foot(app):
+    from app.viewer.panels.view import _turn_x_to  # noqa: F401 (the arrow's own rotation is what is checked)
+
+    view, _ = app.open_tab(app.server)
+    try:
+        pose = app.controller.set_inputs(np.radians([12.0, -6.0, 9.0, -15.0]))
+        for ch in (1, 2, 3, 4):
+            view.motion.value = f"ch{ch}"
+            arrow = view._arrow
+            assert arrow is not None and arrow.visible
+            assert np.allclose(arrow.position, np.asarray(pose.foot) * 1e3)
+            w, x, y, z = arrow.wxyz
+            # Where the arrow's +x points (its rotation applied to +x).
+            pointing = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+            q = np.array(pose.inputs)
+            q[ch - 1] += 1e-6
+            moved = (app.controller.leg.fk(q).foot - np.asarray(pose.foot)) / 1e-6
+            assert np.allclose(pointing, moved / np.linalg.norm(moved), atol=1e-4)
+            assert f"ch{ch}:" in view.motion_text.content and "mm per +1°" in view.motion_text.content
+        view.motion.value = "none"
+        assert not view._arrow.visible and view.motion_text.content == ""
+    finally:
+        view.close()
+        app.controller.home()
+
+
+def test_on_a_phone_the_leg_is_framed_above_the_bottom_sheet():
+    from app.viewer.camera import SHEET, cover, fit_view
+
+    assert cover(390.0, 844.0) == (0.0, SHEET)
+    assert cover(1170.0, 2532.0) == (0.0, SHEET)  # the same phone in device pixels
+    fov, aspect = math.radians(45.0), 390.0 / 844.0
+    centre, radius = np.array([5.0, -3.0, -20.0]), 30.0
+    right, below = cover(390.0, 844.0)
+    view = fit_view((0.6, -1.0, 0.9), centre=centre, radius=radius, fov=fov, aspect=aspect, covered=right,
+                    covered_below=below)
+    d = np.subtract(view.look_at, view.position)
+    depth = np.linalg.norm(d)
+    fwd = d / depth
+    side = np.cross(fwd, (0.0, 0.0, 1.0))
+    side /= np.linalg.norm(side)
+    up = np.cross(side, fwd)
+    rel = centre - np.asarray(view.position)
+    ndc_y = float(np.dot(rel, up)) / (float(np.dot(rel, fwd)) * math.tan(fov / 2))
+    assert ndc_y == pytest.approx(below)  # the middle of the part above the sheet
+    # The whole sphere fits between the sheet's top edge and the window's.
+    half = math.asin(radius / float(np.linalg.norm(rel)))
+    assert math.tan(half) <= math.tan(fov / 2) * (1.0 - below) + 1e-9
