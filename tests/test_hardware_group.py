@@ -256,7 +256,9 @@ def test_hexapod_play_mirrors_the_walk_to_six_boards(tmp_path: Path, capsys) -> 
             assert s.frames.get("CONFIG", 0) >= 1 and "SET_TARGETS" not in s.frames and s.state != "ACTIVE"
         code, out, err = _play(["--duration", "0.4", "--arm", *ports], capsys)
         played = re.search(
-            r"played 20 frames in (\d+) ticks on 6 boards, every board confirmed the last pose", out
+            r"played 20 frames in (\d+) ticks on 6 boards: every board reported applying the last pose, "
+            r"and its applied pulses followed the targets it took within 10 µs \((\d+) reports",
+            out,
         )
         assert code == 0 and played and int(played.group(1)) >= 10, (out, err)
         # The boards were sent the walk: the last frame's pulses reached every leg's board.
@@ -361,7 +363,9 @@ def test_hexapod_play_on_one_maestro(tmp_path: Path, capsys) -> None:
         robot.write_text(text)
         code, out, err = _play(["--robot", str(robot), "--duration", "0.3", "--arm"], capsys)
         assert code == 0 and re.search(
-            r"played 15 frames in \d+ ticks on 1 board, every board confirmed", out
+            r"played 15 frames in \d+ ticks on 1 board: the maestro answered the last pose's Get Errors "
+            r"\(it reports no applied pulses here, so they were not checked\)",
+            out,
         ), (out, err)
         with board._lock:
             sent = set(board.frames)

@@ -184,6 +184,8 @@ def test_a_board_that_stops_on_its_own_is_exit_2() -> None:
             assert proc.returncode == 2
             line = one_line(err)
             assert "stopped on its own" in line and "arm again" in line
-            assert board.snapshot().state == "DISARMED"
+            assert "the board confirmed its E-STOP" in line
+            # The board that came back from its reset is stopped, not left to itself.
+            assert board.snapshot().state == "ESTOP"
         finally:
             proc.kill()

@@ -20,6 +20,7 @@ from app.flightlog.recorder import Recorder
 from app.hardware import HardwareError, maestro
 from app.hardware.bridge import MAX_RATE_HZ, MIN_RATE_HZ
 from app.hardware.group import BoardGroup
+from app.hardware.health import RETURN_S, checked_line, stop_line
 from app.hardware.sharedport import offset_leg
 from app.hexapod.play import Recording
 from app.hexapod.robot import Robot
@@ -98,17 +99,21 @@ def mirror(
             log_walk(recorder, recording)
             ticks = group.play(recording.inputs, rate_hz=args.rate)
         except HardwareError as exc:
-            group.estop(confirm_s=0.5)
-            raise UsageError(str(exc)) from None
+            # Every board E-STOPped; one whose port vanished gets a while to come back and take it.
+            group.estop()
+            left = group.unconfirmed(confirm_s=0.5, return_s=RETURN_S)
+            if protocol == "native":
+                names, k = list(group.names), [group.names.index(n) for n in left]
+            else:  # one board carries every leg
+                names, k = [f"the {protocol}"], [0] if left else []
+            raise UsageError(f"{exc}; {stop_line(names, k, return_s=RETURN_S)}") from None
         except KeyboardInterrupt:
             group.estop(confirm_s=0.5)
             print("\nE-STOP: every board's outputs off", file=sys.stderr, flush=True)
             raise
+        checked = checked_line(group.status().boards)
         group.disarm()
-        print(
-            f"played {len(recording.inputs)} frames in {ticks} ticks on {where}, every board confirmed "
-            "the last pose, then disarmed"
-        )
+        print(f"played {len(recording.inputs)} frames in {ticks} ticks on {where}: {checked}; then disarmed")
         return 0
     finally:
         group.close()

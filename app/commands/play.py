@@ -44,7 +44,7 @@ from app.flightlog.replay import read_replay
 from app.flightlog.robot import LogError
 from app.hardware import HardwareError
 from app.hardware.bridge import MAX_RATE_HZ, MIN_RATE_HZ, Bridge
-from app.hardware.health import trouble
+from app.hardware.health import RETURN_S, checked_line, stop_line, trouble, wait_stopped
 from app.hardware.native import Failsafe
 from app.kinematics import Leg
 from app.model import resolve_urdf
@@ -295,32 +295,17 @@ def _play_serial(args: argparse.Namespace, leg, traj, recorder: Recorder | None)
             return 0
         bridge.command(traj.inputs[0])
         bridge.arm()
-        _wait_for(bridge, lambda s: s.state == "ACTIVE", 2.0, "the board did not arm")
-        trips = bridge.status().watchdog_trips
-
-        def check() -> None:
-            _check_bridge(bridge, watchdog_trips=trips)
-
-        if recorder is None:
-            player = Player(lambda t, q: bridge.command(q), rate_hz=args.rate)
-        else:
-
-            def tick(t: float, q: np.ndarray) -> None:
-                recorder.tick(t_s=t, inputs_rad=[q])
-                bridge.command(q)
-
-            player = Player(tick, rate_hz=args.rate)
         try:
-            _run_player(args, player, traj, check=check)
-        finally:
-            player.stop()
-        # The last pose must have reached the board (after slew) before we stop sending.
-        slew = leg.spec.limits.slew_us_per_s
-        settle_s = 2.0 + (1000.0 / slew if slew > 0 else 0.0)  # time to slew 1000 µs, and some
-        _wait_for(bridge, lambda s: bridge.settled(), settle_s, "the board did not confirm the last pose")
+            player = _play_armed(args, leg, traj, bridge, recorder)
+        except UsageError as exc:
+            # Whatever stopped the run stops the board: E-STOP, and say whether it took it.
+            hold = False
+            bridge.estop(by="antleg play (the run failed)")
+            left = wait_stopped(lambda: [bridge.status()], confirm_s=0.5, return_s=RETURN_S)
+            raise UsageError(f"{exc}; {stop_line(['the board'], left, return_s=RETURN_S)}") from None
         s = bridge.status()
         line = _played(args, player, traj) + f"; {s.frames_sent} frames sent to {args.serial}"
-        print(line)
+        print(f"{line}; {checked_line([s])}")
         print(f"holding the last pose: {_after_end(s.protocol, bridge)}")
         return 0
     except KeyboardInterrupt:
@@ -333,6 +318,38 @@ def _play_serial(args: argparse.Namespace, leg, traj, recorder: Recorder | None)
         bridge.close(hold=hold)
 
 
+def _play_armed(
+    args: argparse.Namespace, leg: Leg, traj: demos.Trajectory, bridge: Bridge, recorder: Recorder | None
+) -> Player:
+    """Play on the armed board until it has reported the last pose; UsageError when it cannot."""
+    _wait_for(bridge, lambda s: s.state == "ACTIVE", 2.0, "the board did not arm")
+    trips = bridge.status().watchdog_trips
+
+    def check() -> None:
+        _check_bridge(bridge, watchdog_trips=trips)
+
+    if recorder is None:
+        player = Player(lambda t, q: bridge.command(q), rate_hz=args.rate)
+    else:
+
+        def tick(t: float, q: np.ndarray) -> None:
+            recorder.tick(t_s=t, inputs_rad=[q])
+            bridge.command(q)
+
+        player = Player(tick, rate_hz=args.rate)
+    try:
+        _run_player(args, player, traj, check=check)
+    finally:
+        player.stop()
+    # The last pose must have reached the board (after slew) before we stop sending.
+    slew = leg.spec.limits.slew_us_per_s
+    settle_s = 2.0 + (1000.0 / slew if slew > 0 else 0.0)  # time to slew 1000 µs, and some
+    _wait_for(
+        bridge, lambda s: bridge.settled(), settle_s, "the board did not confirm the last pose", trips=trips
+    )
+    return player
+
+
 def _check_bridge(bridge: Bridge, *, watchdog_trips: int | None = None) -> None:
     """Raise UsageError (one line) when the board can no longer be trusted to follow."""
     why = trouble(bridge.status(), watchdog_trips=watchdog_trips)
@@ -340,11 +357,11 @@ def _check_bridge(bridge: Bridge, *, watchdog_trips: int | None = None) -> None:
         raise UsageError(why if why.startswith(("bridge FAULT", "link lost")) else f"playback stopped: {why}")
 
 
-def _wait_for(bridge, predicate, timeout_s: float, failure: str | None) -> None:
+def _wait_for(bridge, predicate, timeout_s: float, failure: str | None, *, trips: int | None = None) -> None:
     deadline = time.monotonic() + timeout_s
     while not predicate(bridge.status()):
         if failure is not None:
-            _check_bridge(bridge)
+            _check_bridge(bridge, watchdog_trips=trips)
         if time.monotonic() > deadline:
             if failure is None:
                 return

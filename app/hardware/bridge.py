@@ -27,6 +27,7 @@ Example:
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -35,8 +36,9 @@ import numpy.typing as npt
 from app.hardware import HardwareError
 from app.hardware.clock import TickClock
 from app.hardware.drivers import PROTOCOLS, ChannelLimits, Driver, make_driver
+from app.hardware.health import FOLLOW_TOLERANCE_US
 from app.hardware.link import HANDSHAKE_S, Link, Wire
-from app.hardware.native import Failsafe
+from app.hardware.native import BoardState, Failsafe
 from app.hardware.observer import BoardObserver
 from app.hardware.pulses import Calibration, four_floats
 from app.hardware.sender import Sender
@@ -202,8 +204,33 @@ class Bridge:
             self.disconnect()
             reason = fault or (result.reason if result is not None else "the bridge did not start")
             raise HardwareError(reason or "the board did not answer")
+        self._await_config(driver)
         self._tell("INFO", f"connected to {port} ({protocol})")
         return self.status()
+
+    def _await_config(self, driver: Driver) -> None:
+        """Until the board has taken its CONFIG; a board that refuses it cannot carry this leg."""
+        s = self._s
+        deadline = time.monotonic() + self._handshake_s
+        while True:
+            with s.lock:
+                config, fault = s.config, s.fault
+            if config == "ok":
+                return
+            if fault is not None or config != "pending" or time.monotonic() > deadline:
+                self.disconnect()
+                if fault is not None:
+                    raise HardwareError(fault)
+                lim = driver.limits
+                span = ", ".join(
+                    f"{a / 4:g}..{b / 4:g}" for a, b in zip(lim.min_q, lim.max_q, strict=True)
+                )
+                why = config if config != "pending" else f"no answer within {self._handshake_s:g} s"
+                raise HardwareError(
+                    f"the board did not take its CONFIG ({why}): it cannot carry this leg's limits "
+                    f"({span} µs on channels 1..4)"
+                )
+            time.sleep(0.002)
 
     def disconnect(self, *, hold: bool = False) -> None:
         """Stop streaming and close the port; clears a FAULT.
@@ -259,6 +286,8 @@ class Bridge:
             s.arm_pending = True
             s.gated = gated
             s.sticky = []
+            s.stopped = None
+            s.follow_checked, s.follow_worst_q = 0, 0.0
         self._wake()
         self._tell("INFO", "armed")
 
@@ -311,14 +340,28 @@ class Bridge:
         return self._set_target(cal, p, False)
 
     def settled(self) -> bool:
-        """The board has confirmed a frame carrying the newest target (after slew)."""
+        """The board has confirmed a frame carrying the newest target (after slew).
+
+        A board that reports its applied pulses (native) must also report them at that target,
+        within `health.FOLLOW_TOLERANCE_US`: done is what the board says it did.
+        """
         s = self._s
         with s.lock:
             cal, target, sent_q, settled_q = s.cal, s.target_us, s.sent_q, s.settled_q
+            driver, telem = s.driver, s.telem
         if cal is None or target is None or sent_q is None:
             return False
         want = cal.quarter(np.array(target, dtype=float))
-        return sent_q == want and settled_q == want
+        if not (sent_q == want and settled_q == want):
+            return False
+        if driver is None or not driver.has_telemetry:
+            return True
+        tol = FOLLOW_TOLERANCE_US * 4.0
+        return (
+            telem is not None
+            and telem.state == BoardState.ACTIVE
+            and all(abs(a - w) <= tol for a, w in zip(telem.applied_q, want, strict=True))
+        )
 
     def status(self) -> BridgeStatus:
         """A consistent snapshot (cheap: the GUI may call it at its refresh rate)."""

@@ -134,6 +134,13 @@ class Driver(abc.ABC):
         """All outputs off: e-stop and disarm."""
 
     @abc.abstractmethod
+    def stop_first(self) -> Outgoing:
+        """Outputs off, asking for no reply the handshake could mistake for its answer.
+
+        The first bytes a board gets when its port comes back (see `sender`).
+        """
+
+    @abc.abstractmethod
     def arm(self) -> Outgoing | None:
         """Leave ESTOP/DISARMED, where the board has such a state; None when it has not."""
 
@@ -213,6 +220,9 @@ class NativeDriver(Driver):
 
     def off(self) -> Outgoing:
         return self._frame(native.MsgType.ESTOP)
+
+    def stop_first(self) -> Outgoing:
+        return self.off()  # answered by an ACK, which no handshake takes for INFO or TELEM
 
     def arm(self) -> Outgoing:
         return self._frame(native.MsgType.ARM, native.ARM_MAGIC.to_bytes(2, "little"))
@@ -330,6 +340,9 @@ class MaestroDriver(_FifoRepliesDriver):
     def off(self) -> Outgoing:
         return self._query(self._set((0, 0, 0, 0)) + maestro.get_errors())
 
+    def stop_first(self) -> Outgoing:
+        return Outgoing(self._set((0, 0, 0, 0)))  # no Get Errors: its reply would pass for the probe's
+
     def arm(self) -> None:
         return None
 
@@ -398,6 +411,9 @@ class Ssc32Driver(_FifoRepliesDriver):
 
     def off(self) -> Outgoing:
         return self._query(ssc32.outputs_off(self.limits.controller) + ssc32.query_movement())
+
+    def stop_first(self) -> Outgoing:
+        return Outgoing(ssc32.outputs_off(self.limits.controller))  # no Q: nothing to answer
 
     def arm(self) -> None:
         return None

@@ -44,7 +44,7 @@ import numpy.typing as npt
 from app.hardware import HardwareError
 from app.hardware.bridge import Bridge, BridgeStatus
 from app.hardware.clock import TickClock
-from app.hardware.health import trouble
+from app.hardware.health import trouble, wait_stopped
 from app.hardware.observer import BoardObserver
 from app.hardware.sharedport import SharedPort
 from app.kinematics import Leg
@@ -266,12 +266,20 @@ class BoardGroup:
             self._armed = False
             self._estop = True
         self._stop_all()
-        deadline = time.monotonic() + confirm_s
-        while True:
-            on = [s for s in (b.status() for b in self.bridges) if s.connected and s.outputs_on]
-            if not on or time.monotonic() >= deadline:
-                return not on
-            self._stop.wait(0.005)
+        return not self.unconfirmed(confirm_s=confirm_s)
+
+    def unconfirmed(self, *, confirm_s: float, return_s: float = 0.0) -> tuple[str, ...]:
+        """The boards that have not confirmed their outputs off within `confirm_s`, by name.
+
+        A board whose port has vanished gets up to `return_s` to come back and take its E-STOP.
+        """
+        left = wait_stopped(
+            lambda: [b.status() for b in self.bridges],
+            confirm_s=confirm_s,
+            return_s=return_s,
+            sleep=self._stop.wait,
+        )
+        return tuple(self.names[k] for k in left)
 
     def _stop_all(self) -> None:
         with contextlib.suppress(Exception):

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import serial
 
-from app.hardware import HardwareError, maestro
+from app.hardware import HardwareError, maestro, native
 from app.hardware.drivers import Driver, Outgoing, Reply
 from app.hardware.ports import open_port
 
@@ -226,9 +226,17 @@ class Handshake:
         name = self._driver.name
         if name == "native":
             if reply.info is not None:
-                if reply.info.protocol != 1:
+                if reply.info.protocol != native.PROTOCOL_VERSION:
                     version = reply.info.protocol
                     self._failure = f"{self._port}: the board speaks native protocol {version}, this app 1"
+                elif reply.info.channels != native.PROTOCOL_CHANNELS:
+                    # Fewer cannot carry the leg's four servos; more would be outputs that protocol 1
+                    # can neither set, limit nor report, so nothing could vouch for them.
+                    self._failure = (
+                        f"{self._port}: the board reports {reply.info.channels} channels; native protocol 1 "
+                        f"drives exactly {native.PROTOCOL_CHANNELS} (one leg's servos), so it cannot carry "
+                        "this leg"
+                    )
                 self._firmware = reply.info.firmware
                 if self._answered_at is None:
                     self._answered_at = now

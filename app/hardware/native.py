@@ -24,6 +24,7 @@ from cobs import cobs
 __all__ = [
     "ARM_MAGIC",
     "MAX_FRAME_BYTES",
+    "PROTOCOL_CHANNELS",
     "PROTOCOL_VERSION",
     "SERVO_MAX_Q",
     "SERVO_MIN_Q",
@@ -45,6 +46,9 @@ __all__ = [
 ]
 
 PROTOCOL_VERSION = 1
+PROTOCOL_CHANNELS = 4
+"""Channels every frame of protocol 1 carries (SET_TARGETS, CONFIG, TELEM): a board must have
+exactly these (see `link.Handshake`)."""
 ARM_MAGIC = 0xA55A
 MAX_FRAME_BYTES = 128
 """Longest encoded frame either side accepts; longer runs are line noise and are dropped."""

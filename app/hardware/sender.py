@@ -25,8 +25,9 @@ from collections.abc import Callable
 from app.hardware import HardwareError
 from app.hardware.clock import Batch, TickClock
 from app.hardware.drivers import Driver, Outgoing, Reply, make_driver
+from app.hardware.health import Follow
 from app.hardware.link import Handshake, HandshakeResult, LinkLost, Wire
-from app.hardware.native import BoardState, seq_after
+from app.hardware.native import BoardState, Telemetry, seq_after
 from app.hardware.observer import BoardObserver
 from app.hardware.pulses import Slew
 from app.hardware.status import Shared, state_name
@@ -159,6 +160,13 @@ class Sender:
         self._stage = "connect"
         self._owed = False
         self._config_token: int | None = None
+        self._follow = Follow()
+        self._resume_q: tuple[int, ...] | None = None
+        """Where a board with telemetry said its outputs resumed at ARM (None: not confirmed yet)."""
+        self._off_token: int | None = None
+        """The newest outputs-off frame sent: a board that took it and drives again re-armed itself."""
+        self._events: list[str] = []
+        """What to tell the observer once the shared lock is released."""
         self._attach(link, driver)
 
     def start(self, *, timeout_s: float) -> HandshakeResult | None:
@@ -265,6 +273,8 @@ class Sender:
         self._window = FlowWindow(frame_bytes=len(spare.targets(driver.limits.home_q).data))
         self._off_bytes = spare.off().data
         self._handshake = Handshake(driver, port=link.port, baud=link.baud, timeout_s=self._handshake_s)
+        self._follow.stop()
+        self._resume_q = self._off_token = None
         with self.s.lock:
             self.s.since = time.monotonic()
             self.s.telem = None
@@ -275,10 +285,17 @@ class Sender:
             self.s.q_by_token.clear()
             if reconnect:
                 self.s.reconnects += 1
-                self.s.sticky = ["reconnected: arm again to resume"]
+                self.s.sticky = ["reconnected: E-STOPped; arm again to resume"]
+                # A board that comes back is stopped before anything else, and stays stopped.
+                self.s.estop = True
+                self.s.stopped = "came back on a port that had vanished"
             self.s.link_up = True
-        if reconnect and self._observer is not None:
-            self._observer.on_event("INFO", f"reconnected to {link.port}: arm again to resume")
+        if reconnect:
+            first = driver.stop_first()
+            self._write(link, first, sent_q=(0, 0, 0, 0))
+            self._off_token = first.token
+            if self._observer is not None:
+                self._observer.on_event("WARN", f"reconnected to {link.port}: E-STOP first; arm again")
 
     def _detach(self) -> None:
         link, self._link = self._link, None
@@ -290,6 +307,8 @@ class Sender:
         hs, driver = self._handshake, self.s.driver
         assert hs is not None and driver is not None
         if not hs.started:
+            if self._pending:
+                return True  # the E-STOP a returning board gets first is still going out
             self._stage = "handshake"
             link.discard_input()
             self._write(link, hs.start(time.monotonic()))
@@ -362,6 +381,10 @@ class Sender:
             return
         for reply in replies:
             self._on_reply(reply, now)
+        events, self._events = self._events, []
+        if self._observer is not None:
+            for text in events:
+                self._observer.on_event("ERROR", text)
 
     def _on_reply(self, reply: Reply, now: float) -> None:
         token = reply.token
@@ -373,10 +396,14 @@ class Sender:
             self.s.unacked = self._window.unacked_targets
             if sent is not None:
                 self.s.rtts.append(now - sent)
-            if token is not None and token in self.s.q_by_token:
-                self.s.settled_q = self.s.q_by_token[token]
-                for t in [t for t in self.s.q_by_token if seq_after(token, t)]:
-                    del self.s.q_by_token[t]
+            if token is not None:
+                # The board has taken every frame up to `token`: its target is the newest of them.
+                taken = [t for t in self.s.q_by_token if seq_after(token, t)]
+                if taken:
+                    newest = max(taken, key=lambda t: (t - token) & 0xFFFF)
+                    self.s.settled_q = self.s.q_by_token[newest]
+                    for t in taken:
+                        del self.s.q_by_token[t]
             if reply.error_bits is not None and token is not None:
                 self.s.board_errors = (self.s.board_errors or 0) | reply.error_bits
             if reply.info is not None:
@@ -386,6 +413,10 @@ class Sender:
                 self.s.telem = telem
                 if telem.state in (BoardState.DISARMED, BoardState.ESTOP):
                     self._board_dropped_out(telem.acked_seq, state_name(telem.state))
+                elif not self.s.armed:
+                    self._rearmed_itself(telem.acked_seq, state_name(telem.state))
+                else:
+                    self._check_following(telem, now)
             ack = reply.ack
             if ack is not None and ack.status == 3:
                 self._board_dropped_out(ack.acked_seq, "not armed")
@@ -408,8 +439,43 @@ class Sender:
             and seq_after(acked_seq, self.s.arm_token)
             and acked_seq != self.s.arm_token
         ):
-            self.s.armed = False
-            self.s.sticky.append(f"the board stopped on its own ({why}): arm again")
+            self._stop_itself(f"stopped on its own ({why})")
+
+    def _rearmed_itself(self, acked_seq: int, state: str) -> None:
+        # Outputs on after the board took our outputs-off frame, and nobody armed it.
+        off = self._off_token
+        if off is not None and seq_after(acked_seq, off) and not self.s.arm_pending:
+            self._stop_itself(f"turned its outputs on again by itself ({state}) after E-STOP")
+
+    def _check_following(self, telem: Telemetry, now: float) -> None:
+        """Armed: start the rule once ARM is confirmed, then check every ACTIVE report (lock held)."""
+        s = self.s
+        confirmed = s.arm_token is not None and not s.arm_pending and seq_after(telem.acked_seq, s.arm_token)
+        if not confirmed:
+            return
+        if self._resume_q is None:
+            # The board resumed at its own targets: the slew and the rule start from there.
+            self._resume_q = telem.applied_q
+            s.settled_q = None
+            self._follow.start(now, telem.applied_q)
+        if telem.state != BoardState.ACTIVE:
+            return  # HOLD and RELAXED are the watchdog's (its trips are counted)
+        why = self._follow.report(now, s.settled_q, telem.applied_q)
+        s.follow_checked, s.follow_worst_q = self._follow.checked, self._follow.worst_q
+        if why is not None:
+            self._stop_itself(why)
+
+    def _stop_itself(self, why: str) -> None:
+        """E-STOP the board now and latch it until the user arms again (lock held)."""
+        s = self.s
+        s.armed = s.arm_pending = False
+        s.estop = s.off_pending = True
+        if s.stopped is None:
+            s.stopped = why
+        s.sticky.append(f"the board {why}: E-STOPped; arm again")
+        self._follow.stop()
+        self._resume_q = None
+        self._events.append(f"the board {why}: E-STOP")
 
     def _urgent(self, link: Wire) -> None:
         """E-STOP, disarm and ARM, without waiting for the tick or the window."""
@@ -426,16 +492,23 @@ class Sender:
                 self.s.arm_pending = False
         self._stage = "encode"
         if off:
-            self._write(link, driver.off(), sent_q=(0, 0, 0, 0))
+            out = driver.off()
+            self._off_token = out.token
+            self._write(link, out, sent_q=(0, 0, 0, 0))
             if self._pending:
                 return
         if arm:
             self._slew.restart()  # the slew restarts from where the outputs resume
+            self._follow.stop()
+            self._resume_q = None
             self._stage = "encode"
             out = driver.arm()
-            if out is not None:
-                with self.s.lock:
+            with self.s.lock:
+                self.s.q_by_token.clear()  # targets sent before ARM say nothing of what follows
+                self.s.settled_q = None
+                if out is not None:
                     self.s.arm_token = out.token
+            if out is not None:
                 self._write(link, out)
 
     def _frame(self, link: Wire, now: float) -> None:
@@ -468,6 +541,9 @@ class Sender:
             moving = self.s.armed and not self.s.gated and not self.s.off_pending
             target, last = self.s.target_us, self.s.sent_q
             self.s.missed_run = 0
+        if moving and driver.has_telemetry:
+            # No target until the board has confirmed ARM and said where its outputs resumed.
+            moving, last = self._resume_q is not None, self._resume_q
         if moving:
             q = self._slew.next(cal, target, last)  # type: ignore[arg-type]
             self._write(link, driver.targets(q), sent_q=q)

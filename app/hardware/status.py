@@ -88,6 +88,15 @@ class BridgeStatus:
     """Whether the board took its configuration (CONFIG): `pending`, `ok` or `refused (...)`."""
     missed_ticks_in_a_row: int = 0
     """Ticks in a row whose frame the board could not take (it is not reading)."""
+    stopped: str | None = None
+    """Why the bridge E-STOPped the board itself (it stopped following, reset, stopped or re-armed
+    on its own, came back on a port that had vanished); None otherwise. Cleared by ARM."""
+    telemetry: bool = False
+    """The protocol reports the pulses the board applies (native TELEM)."""
+    follow_checked: int = 0
+    """Reports of applied pulses compared with the targets taken since ARM (`health.Follow`)."""
+    follow_worst_us: float = 0.0
+    """The furthest (µs) a reported applied pulse lay outside the targets taken, since ARM."""
 
 
 def status_line(s: BridgeStatus) -> str:
@@ -162,6 +171,10 @@ class Shared:
         self.fault_off = True
         self.error: str | None = None
         self.sticky: list[str] = []
+        self.stopped: str | None = None
+        """Why the sender E-STOPped the board itself (see `BridgeStatus.stopped`)."""
+        self.follow_checked = 0
+        self.follow_worst_q = 0.0
         self.reset_counters()
 
     def reset_counters(self) -> None:
@@ -276,5 +289,9 @@ class Shared:
                 silent_s=silent,
                 config=self.config,
                 missed_ticks_in_a_row=self.missed_run,
+                stopped=self.stopped,
+                telemetry=driver is not None and driver.has_telemetry,
+                follow_checked=self.follow_checked,
+                follow_worst_us=self.follow_worst_q / 4.0,
             )
         return dataclasses.replace(status, line=status_line(status))
