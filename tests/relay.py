@@ -11,6 +11,22 @@ flow both ways unchanged until `fault(mode)`:
 - `drop_arm`: native ARM frames never reach the board.
 - `refuse_config`: native CONFIG frames reach the board one byte short: it refuses them (ACK 1).
 
+A native board that lies about what it does (its frames re-encoded, so every CRC checks out):
+
+- `freeze`: it keeps acknowledging, but every TELEM reports the applied pulses of the moment
+  the fault began (outputs frozen).
+- `stick`: one channel's reported pulse stays where it was (`stick_channel`, board order).
+- `offset`: every reported pulse is `offset_us` away from what the board applies (far from
+  what it was sent).
+- `channels`: its INFO says it has `channels` channels.
+- `rearm`: the board E-STOPs itself now, and re-arms itself (an ARM it makes up) the moment the
+  host's next E-STOP has reached it.
+
+And a port that goes away and comes back: `vanish` closes the host's end (as `kill` does) and,
+`away_s` later, opens a new pty behind the same `path` (a symlink, like /dev/serial/by-id/), as a
+USB adapter pulled out and plugged in again; `returned_at` says when. The board behind it
+keeps running meanwhile, and what it says while the port is away is lost.
+
 For a native board every valid frame either way is kept with its arrival time (`host_frames`,
 `board_frames`), so a test can say when each board was armed and when its first target came.
 """
@@ -18,31 +34,70 @@ For a native board every valid frame either way is kept with its arrival time (`
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import select
+import tempfile
 import threading
 import time
 import tty
+from pathlib import Path
 
 from app.hardware import native
 
 __all__ = ["MODES", "FaultRelay"]
 
-MODES = ("kill", "stall", "mute", "garble", "drop_arm", "refuse_config")
+MODES = (
+    "kill",
+    "stall",
+    "mute",
+    "garble",
+    "drop_arm",
+    "refuse_config",
+    "freeze",
+    "stick",
+    "offset",
+    "channels",
+    "rearm",
+    "vanish",
+)
+_LIES = ("freeze", "stick", "offset", "channels")
 
 
 class FaultRelay:
     """See the module docstring."""
 
-    def __init__(self, board_path: str, protocol: str = "native") -> None:
+    def __init__(
+        self,
+        board_path: str,
+        protocol: str = "native",
+        *,
+        stick_channel: int = 1,
+        offset_us: float = 60.0,
+        channels: int = 4,
+        away_s: float = 0.4,
+    ) -> None:
         self.protocol = protocol
+        self.stick_channel = stick_channel
+        self.offset_us = offset_us
+        self.channels = channels
+        self.away_s = away_s
         self._board = os.open(board_path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         tty.setraw(self._board)
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        os.set_blocking(self._master, False)
-        self.path = os.ttyname(self._slave)
+        self._dir = tempfile.TemporaryDirectory(prefix="antleg-relay-")
+        self.path = str(Path(self._dir.name) / "tty")
+        """The host's end: a symlink to the relay's current pty."""
+        self._master, self._slave = -1, -1
+        self._open_host_end()
         self.mode = "pass"
+        self._frozen: tuple[int, int, int, int] | None = None
+        self._return_at: float | None = None
+        self.returned_at: float | None = None
+        """When the host's end came back after `vanish`."""
+        self._rearm_pending = False
+        self._last_host_seq = 0
+        self._inject = b""
+        """Bytes for the board that no host sent (under the lock)."""
         self._lock = threading.Lock()
         self._host_dec = native.FrameDecoder()
         self._board_dec = native.FrameDecoder()
@@ -61,10 +116,38 @@ class FaultRelay:
             raise ValueError(f"unknown fault {mode!r}")
         with self._lock:
             self.mode = mode
-        if mode == "kill":
-            with contextlib.suppress(OSError):
-                os.close(self._master)
-            self._master = -1
+            self._frozen = None
+            if mode == "rearm":
+                # The board stops itself: an E-STOP that no host sent.
+                self._inject += native.encode_frame(native.MsgType.ESTOP, self._last_host_seq)
+                self._rearm_pending = True
+                self.mode = "pass"
+        if mode in ("kill", "vanish"):
+            self._close_host_end()
+            if mode == "vanish":
+                with self._lock:
+                    self._return_at = time.monotonic() + self.away_s
+
+    def _open_host_end(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        link = Path(self.path)
+        new = link.with_name("tty.new")
+        with contextlib.suppress(FileNotFoundError):
+            new.unlink()
+        new.symlink_to(os.ttyname(slave))
+        new.replace(link)  # atomically: the path never names a missing pty
+        self._master, self._slave = master, slave
+
+    def _close_host_end(self) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            Path(self.path).unlink()
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._master = self._slave = -1
 
     def heal(self) -> None:
         """Relay again (after `stall`): the host's queued bytes go through in order."""
@@ -89,6 +172,7 @@ class FaultRelay:
             if fd >= 0:
                 with contextlib.suppress(OSError):
                     os.close(fd)
+        self._dir.cleanup()
 
     def __enter__(self) -> FaultRelay:
         return self
@@ -106,6 +190,13 @@ class FaultRelay:
         frames = self._host_dec.feed(data)
         with self._lock:
             self.host_frames.extend((now, f) for f in frames)
+            if frames:
+                self._last_host_seq = frames[-1].seq
+            if self._rearm_pending and any(f.type == native.MsgType.ESTOP for f in frames):
+                # Stopped by the host, the board arms itself again at once, unasked.
+                self._rearm_pending = False
+                arm = native.ARM_MAGIC.to_bytes(2, "little")
+                return data + native.encode_frame(native.MsgType.ARM, frames[-1].seq, arm)
         if mode not in ("drop_arm", "refuse_config"):
             return data
         out = b""
@@ -117,22 +208,59 @@ class FaultRelay:
         return out
 
     def _from_board(self, data: bytes, now: float) -> bytes:
+        mode = self.mode
         if self.protocol == "native":
             frames = self._board_dec.feed(data)
             with self._lock:
                 self.board_frames.extend((now, f) for f in frames)
-        mode = self.mode
+            if mode in _LIES:
+                return b"".join(native.encode_frame(f.type, f.seq, self._lie(mode, f)) for f in frames)
         if mode == "mute":
             return b""
         if mode == "garble":
             return bytes(b ^ 0x5A for b in data)
         return data
 
+    def _lie(self, mode: str, f: native.Frame) -> bytes:
+        """The body the board should have sent, as `mode` tells it."""
+        if mode == "channels" and f.type == native.MsgType.INFO:
+            info = native.Info.decode(f.body)
+            return dataclasses.replace(info, channels=self.channels).encode()
+        if f.type != native.MsgType.TELEM:
+            return f.body
+        t = native.Telemetry.decode(f.body)
+        applied = list(t.applied_q)
+        if self._frozen is None:
+            self._frozen = t.applied_q
+        if mode == "freeze":
+            applied = list(self._frozen)
+        elif mode == "stick":
+            applied[self.stick_channel] = self._frozen[self.stick_channel]
+        elif mode == "offset":
+            applied = [min(0xFFFF, q + round(self.offset_us * 4)) if q else 0 for q in applied]
+        a, b, c, d = applied
+        return dataclasses.replace(t, applied_q=(a, b, c, d)).encode()
+
     def _run(self) -> None:
         while not self._stop.is_set():
             with self._lock:
                 mode, master = self.mode, self._master
-            if mode == "kill" or master < 0:
+                back = self._return_at is not None and time.monotonic() >= self._return_at
+                inject, self._inject = self._inject, b""
+            self._to_board += inject
+            if back:
+                self._open_host_end()
+                self._host_dec = native.FrameDecoder()
+                with self._lock:
+                    self._return_at = None
+                    self.returned_at = time.monotonic()
+                    self.mode = "pass"
+                continue
+            if mode in ("kill", "vanish") or master < 0:
+                if mode == "vanish":  # the board keeps talking into a cable that is not there
+                    self._to_board = b""
+                    with contextlib.suppress(BlockingIOError, OSError):
+                        os.read(self._board, 4096)
                 time.sleep(0.01)
                 continue
             readers = [self._board] if mode == "stall" else [master, self._board]

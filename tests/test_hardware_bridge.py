@@ -242,8 +242,9 @@ def test_board_reset_while_armed_needs_arm_again(bridge: Bridge, board: SimBoard
     board.boot()  # a brown-out: the board restarts DISARMED with the link still up
     status = wait_status(bridge, lambda s: not s.armed, "the bridge to notice")
     assert any("arm again" in w for w in status.warnings)
-    assert status.state == "DISARMED"
-    assert board.snapshot().state == "DISARMED"
+    # The board that came back from its reset is E-STOPped, and stays so until ARM.
+    assert status.state == "ESTOP" and (status.stopped or "").startswith("stopped on its own")
+    board.wait_for(lambda s: s.state == "ESTOP", TIMEOUT)
     bridge.arm()
     board.wait_for(lambda s: s.state == "ACTIVE", TIMEOUT)
     assert not any("arm again" in w for w in bridge.status().warnings)
@@ -262,10 +263,11 @@ def test_unplug_and_replug(tmp_path: Path) -> None:
             bridge.command([0.2, 0.0, 0.0, 0.0])  # still returns at once
         board.replug()
         status = wait_status(bridge, lambda s: s.connected and s.reconnects == 1, "the reconnect")
-        assert status.state == "DISARMED" and not status.armed
+        assert status.state == "ESTOP" and not status.armed
         assert any("arm again" in w for w in status.warnings)
         s = board.wait_for(lambda s: s.frames.get("CONFIG") == 1 and s.frames.get("PING", 0) >= 3, TIMEOUT)
-        assert "SET_TARGETS" not in s.frames and s.state == "DISARMED"
+        # The returning board was E-STOPped before anything else, and nothing moved it.
+        assert "SET_TARGETS" not in s.frames and s.state == "ESTOP" and s.frames.get("ESTOP", 0) >= 1
         bridge.arm()
         want = Leg().pulses_us([0.2, 0.0, 0.0, 0.0])
         board.wait_for(lambda s: np.allclose(s.applied_us, want, atol=0.25), TIMEOUT)

@@ -161,6 +161,12 @@ def test_each_protocol_refuses_limits_its_wire_cannot_carry(
         # ... and the bridge's own per-wire check is the second, behind it.
         leg = _forced_limits(1, *limits)
     with SimBoard(protocol) as board, Bridge(leg) as bridge:
+        if ok and protocol == "native" and limits[1] > 2500.0:
+            # The wire carries it, the board does not: it refuses the CONFIG, so connect does.
+            with pytest.raises(HardwareError, match=r"did not take its CONFIG \(refused \(status 2\)\)"):
+                bridge.connect(board.path, protocol=protocol)
+            assert board.snapshot().frames.get("ARM", 0) == 0
+            return
         if ok:
             bridge.connect(board.path, protocol=protocol)
             return

@@ -138,17 +138,14 @@ class Follow:
 
 
 def estop_confirmed(s: BridgeStatus) -> bool | None:
-    """True: the board said its outputs are off; False: not yet; None: its link is down."""
+    """True: the board answered its E-STOP with its outputs off; False: not yet; None: link down."""
     if s.state in ("RECONNECTING", "HANDSHAKE"):
         return None
     if s.state == "FAULT":
         return not s.outputs_on
     if s.state == "DISCONNECTED":
         return True
-    if s.outputs_on:
-        return False
-    # A board with telemetry must have said so since the link came up; others only took the frame.
-    return s.board_state is not None or not s.telemetry
+    return s.off_confirmed and not s.outputs_on
 
 
 def wait_stopped(
@@ -164,11 +161,23 @@ def wait_stopped(
     back and take its E-STOP (the sender sends it first).
     """
     start = time.monotonic()
+    up_since: dict[int, float] | None = None
     while True:
+        now = time.monotonic()
         verdicts = [estop_confirmed(s) for s in statuses()]
+        if up_since is None:
+            up_since = {k: start for k, v in enumerate(verdicts) if v is not None}
+        for k, v in enumerate(verdicts):
+            if v is None:
+                up_since.pop(k, None)
+            else:
+                up_since.setdefault(k, now)
         left = [k for k, v in enumerate(verdicts) if v is not True]
-        waited = time.monotonic() - start
-        if not left or waited >= max(confirm_s, return_s) or (waited >= confirm_s and None not in verdicts):
+        # A board that answers gets `confirm_s` from when its link was (or came back) up.
+        given_up = [
+            now - start >= return_s if verdicts[k] is None else now - up_since[k] >= confirm_s for k in left
+        ]
+        if all(given_up):
             return left
         sleep(0.005)
 

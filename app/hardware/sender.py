@@ -30,7 +30,7 @@ from app.hardware.link import Handshake, HandshakeResult, LinkLost, Wire
 from app.hardware.native import BoardState, Telemetry, seq_after
 from app.hardware.observer import BoardObserver
 from app.hardware.pulses import Slew
-from app.hardware.status import Shared, state_name
+from app.hardware.status import OUTPUTS_ON, Shared, state_name
 
 __all__ = ["PROBE_S", "WINDOW", "FlowWindow", "Sender"]
 
@@ -163,8 +163,6 @@ class Sender:
         self._follow = Follow()
         self._resume_q: tuple[int, ...] | None = None
         """Where a board with telemetry said its outputs resumed at ARM (None: not confirmed yet)."""
-        self._off_token: int | None = None
-        """The newest outputs-off frame sent: a board that took it and drives again re-armed itself."""
         self._events: list[str] = []
         """What to tell the observer once the shared lock is released."""
         self._attach(link, driver)
@@ -274,8 +272,9 @@ class Sender:
         self._off_bytes = spare.off().data
         self._handshake = Handshake(driver, port=link.port, baud=link.baud, timeout_s=self._handshake_s)
         self._follow.stop()
-        self._resume_q = self._off_token = None
+        self._resume_q = None
         with self.s.lock:
+            self.s.off_token, self.s.off_confirmed = None, False
             self.s.since = time.monotonic()
             self.s.telem = None
             self.s.last_rx = None
@@ -293,7 +292,6 @@ class Sender:
         if reconnect:
             first = driver.stop_first()
             self._write(link, first, sent_q=(0, 0, 0, 0))
-            self._off_token = first.token
             if self._observer is not None:
                 self._observer.on_event("WARN", f"reconnected to {link.port}: E-STOP first; arm again")
 
@@ -348,6 +346,9 @@ class Sender:
             return result.ok
         if not result.ok:
             self._lost(result.reason or "the board did not answer")
+        else:
+            with self.s.lock:
+                self.s.off_pending = True  # again, now asking for the answer that confirms it
         return True
 
     def _hello(self, link: Wire, driver: Driver) -> None:
@@ -409,6 +410,12 @@ class Sender:
             if reply.info is not None:
                 self.s.firmware = reply.info.firmware
             telem = reply.telemetry
+            off = self.s.off_token
+            if off is not None and token is not None and seq_after(token, off):
+                if telem is not None:
+                    self.s.off_confirmed = telem.state not in OUTPUTS_ON
+                elif self.s.driver is not None and not self.s.driver.has_telemetry:
+                    self.s.off_confirmed = True
             if telem is not None:
                 self.s.telem = telem
                 if telem.state in (BoardState.DISARMED, BoardState.ESTOP):
@@ -443,7 +450,7 @@ class Sender:
 
     def _rearmed_itself(self, acked_seq: int, state: str) -> None:
         # Outputs on after the board took our outputs-off frame, and nobody armed it.
-        off = self._off_token
+        off = self.s.off_token
         if off is not None and seq_after(acked_seq, off) and not self.s.arm_pending:
             self._stop_itself(f"turned its outputs on again by itself ({state}) after E-STOP")
 
@@ -492,9 +499,7 @@ class Sender:
                 self.s.arm_pending = False
         self._stage = "encode"
         if off:
-            out = driver.off()
-            self._off_token = out.token
-            self._write(link, out, sent_q=(0, 0, 0, 0))
+            self._write(link, driver.off(), sent_q=(0, 0, 0, 0))
             if self._pending:
                 return
         if arm:
@@ -577,6 +582,10 @@ class Sender:
         with self.s.lock:
             self.s.sent += 1
             self.s.unacked = self._window.unacked_targets
+            if sent_q == (0, 0, 0, 0):
+                # Outputs off: confirmed once the board answers this frame or a later one with
+                # its outputs off (native: a TELEM; the others: the reply to its query).
+                self.s.off_token, self.s.off_confirmed = out.token, False
             if sent_q is not None:
                 self.s.sent_q = sent_q
                 if out.token is not None:

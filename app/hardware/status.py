@@ -97,6 +97,9 @@ class BridgeStatus:
     """Reports of applied pulses compared with the targets taken since ARM (`health.Follow`)."""
     follow_worst_us: float = 0.0
     """The furthest (µs) a reported applied pulse lay outside the targets taken, since ARM."""
+    off_confirmed: bool = False
+    """The board answered the newest outputs-off frame (or a later one) with its outputs off:
+    native, a TELEM after it; Maestro and SSC-32, the reply to its query (they report no state)."""
 
 
 def status_line(s: BridgeStatus) -> str:
@@ -175,6 +178,10 @@ class Shared:
         """Why the sender E-STOPped the board itself (see `BridgeStatus.stopped`)."""
         self.follow_checked = 0
         self.follow_worst_q = 0.0
+        self.off_token: int | None = None
+        """The newest outputs-off frame sent on this link (its token)."""
+        self.off_confirmed = False
+        """The board answered that frame, or a later one, with its outputs off."""
         self.reset_counters()
 
     def reset_counters(self) -> None:
@@ -293,5 +300,6 @@ class Shared:
                 telemetry=driver is not None and driver.has_telemetry,
                 follow_checked=self.follow_checked,
                 follow_worst_us=self.follow_worst_q / 4.0,
+                off_confirmed=self.off_confirmed,
             )
         return dataclasses.replace(status, line=status_line(status))
