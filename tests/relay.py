@@ -19,8 +19,9 @@ A native board that lies about what it does (its frames re-encoded, so every CRC
 - `offset`: every reported pulse is `offset_us` away from what the board applies (far from
   what it was sent).
 - `channels`: its INFO says it has `channels` channels.
-- `rearm`: the board E-STOPs itself now, and re-arms itself (an ARM it makes up) the moment the
-  host's next E-STOP has reached it.
+- `rearm`: the board E-STOPs itself now, and re-arms itself (an ARM it makes up) once the
+  host's next E-STOP has reached it and it has reported being stopped; again, should a host
+  E-STOP catch it before it has reported driving (at most 5 times).
 
 And a port that goes away and comes back: `vanish` closes the host's end (as `kill` does) and,
 `away_s` later, opens a new pty behind the same `path` (a symlink, like /dev/serial/by-id/), as a
@@ -94,7 +95,9 @@ class FaultRelay:
         self._return_at: float | None = None
         self.returned_at: float | None = None
         """When the host's end came back after `vanish`."""
-        self._rearm_pending = False
+        self._rearm: str | None = None
+        """`rearm`'s progress: waiting for the host's E-STOP, then for the board to report it."""
+        self._rearms = 0
         self._last_host_seq = 0
         self._inject = b""
         """Bytes for the board that no host sent (under the lock)."""
@@ -120,7 +123,7 @@ class FaultRelay:
             if mode == "rearm":
                 # The board stops itself: an E-STOP that no host sent.
                 self._inject += native.encode_frame(native.MsgType.ESTOP, self._last_host_seq)
-                self._rearm_pending = True
+                self._rearm = "host"
                 self.mode = "pass"
         if mode in ("kill", "vanish"):
             self._close_host_end()
@@ -192,11 +195,8 @@ class FaultRelay:
             self.host_frames.extend((now, f) for f in frames)
             if frames:
                 self._last_host_seq = frames[-1].seq
-            if self._rearm_pending and any(f.type == native.MsgType.ESTOP for f in frames):
-                # Stopped by the host, the board arms itself again at once, unasked.
-                self._rearm_pending = False
-                arm = native.ARM_MAGIC.to_bytes(2, "little")
-                return data + native.encode_frame(native.MsgType.ARM, frames[-1].seq, arm)
+            if self._rearm == "host" and any(f.type == native.MsgType.ESTOP for f in frames):
+                self._rearm = "board"
         if mode not in ("drop_arm", "refuse_config"):
             return data
         out = b""
@@ -213,6 +213,16 @@ class FaultRelay:
             frames = self._board_dec.feed(data)
             with self._lock:
                 self.board_frames.extend((now, f) for f in frames)
+                telem = [native.Telemetry.decode(f.body) for f in frames if f.type == native.MsgType.TELEM]
+                stopped = any(t.state == native.BoardState.ESTOP for t in telem)
+                if self._rearm == "shown" and any(t.state == native.BoardState.ACTIVE for t in telem):
+                    self._rearm = None  # it was seen driving again
+                elif self._rearm in ("board", "shown") and stopped and self._rearms < 5:
+                    # Stopped by the host, and saying so, the board arms itself again, unasked (again,
+                    # if a host E-STOP caught up with it before it could report driving).
+                    self._rearm, self._rearms = "shown", self._rearms + 1
+                    arm = native.ARM_MAGIC.to_bytes(2, "little")
+                    self._inject += native.encode_frame(native.MsgType.ARM, self._last_host_seq, arm)
             if mode in _LIES:
                 return b"".join(native.encode_frame(f.type, f.seq, self._lie(mode, f)) for f in frames)
         if mode == "mute":

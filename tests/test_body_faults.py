@@ -127,6 +127,11 @@ def test_a_fault_mid_walk_stops_every_native_board(fault: str, capsys) -> None:
         assert max(stops) - min(stops) < 0.050
         for k in healthy:
             assert boards[k].snapshot().state == "ESTOP"
+        if fault == "reset":  # the board that came back from its reset was stopped too
+            assert boards[FAULTY].snapshot().state == "ESTOP"
+            assert "every board confirmed its E-STOP" in err, err
+        if fault == "kill":  # it never came back: said so, not claimed stopped
+            assert f"E-STOP NOT confirmed by {ROBOT.names[FAULTY]}" in err, err
         if fault == "stall":
             relays[FAULTY].heal()  # what the host sent meanwhile reaches the board: its E-STOP too
             boards[FAULTY].wait_for(lambda s: s.state == "ESTOP", 5.0)
@@ -134,6 +139,76 @@ def test_a_fault_mid_walk_stops_every_native_board(fault: str, capsys) -> None:
             assert boards[FAULTY].snapshot().state == "ESTOP"
         _assert_pulses_inside_limits(boards)
         _assert_no_target_before_all_armed(relays)
+
+
+WHY = {
+    "freeze": "the board stopped following: its applied pulse on channel",
+    "stick": "the board stopped following: its applied pulse on channel 2 reads",
+    "offset": "the board stopped following: its applied pulse on channel",
+    "rearm": "the board stopped on its own",
+    "vanish": "link lost",
+}
+
+
+@pytest.mark.parametrize("fault", sorted(WHY))
+def test_a_lying_returning_or_rearming_board_stops_the_body(fault: str, capsys) -> None:
+    """Outputs that stop following, a port that vanishes and returns, a self re-arm: all stopped."""
+    with six_native() as (boards, relays):
+        relay = relays[FAULTY]
+        relay.stick_channel, relay.away_s = 1, 0.4
+        faulted = [np.inf]
+
+        def act() -> None:
+            faulted[0] = time.monotonic()
+            relay.fault(fault)
+
+        injector = _inject_when_walking(relay, act)
+        ports = [a for r in relays for a in ("--serial", r.path)]
+        code, out, err = _play([*ports, "--arm"], capsys)
+        injector.join()
+        assert code == 2, (out, err)
+        assert "played" not in out
+        assert err.count("\n") == 1 and f"{ROBOT.names[FAULTY]}: {WHY[fault]}" in err, err
+        assert "every board confirmed its E-STOP" in err, err
+        stops = _estop_times([r for k, r in enumerate(relays) if k != FAULTY], faulted[0])
+        assert all(np.isfinite(stops)) and max(stops) - min(stops) < 0.050, stops
+        for b in boards:  # the lying, returning or re-arming one too
+            assert b.snapshot().state == "ESTOP", b.snapshot()
+        if fault == "vanish":
+            assert relay.returned_at is not None
+            after = [t for when, t in relay.host_types() if when >= relay.returned_at]
+            assert after and after[0] == native.MsgType.ESTOP, after[:5]
+            assert native.MsgType.SET_TARGETS not in after and native.MsgType.ARM not in after
+        if fault == "rearm":
+            estops = [t for t, ty in relay.host_types() if ty == native.MsgType.ESTOP]
+            active = [
+                t
+                for t, f in relay.board_frames
+                if f.type == native.MsgType.TELEM
+                and native.Telemetry.decode(f.body).state == native.BoardState.ACTIVE
+                and t > estops[0]
+            ]
+            assert active, "the board never re-armed itself: the test proves nothing"
+            assert any(t > active[0] for t in estops), "no E-STOP after the board re-armed itself"
+        _assert_pulses_inside_limits(boards)
+        _assert_no_target_before_all_armed(relays)
+
+
+@pytest.mark.parametrize("channels", [0, 2, 3, 5, 8, 255])
+def test_a_board_with_the_wrong_channel_count_is_refused_before_anything_moves(channels: int, capsys) -> None:
+    with six_native() as (boards, relays):
+        relays[FAULTY].channels = channels
+        relays[FAULTY].fault("channels")
+        ports = [a for r in relays for a in ("--serial", r.path)]
+        code, out, err = _play([*ports, "--arm"], capsys)
+        assert code == 2, (out, err)
+        assert err.count("\n") == 1 and ROBOT.names[FAULTY] in err, err
+        assert f"the board reports {channels} channels" in err and "cannot carry this leg" in err, err
+        for r in relays:  # no board was armed or sent a target
+            sent = {ty for _, ty in r.host_types()}
+            assert native.MsgType.ARM not in sent and native.MsgType.SET_TARGETS not in sent, sent
+        for b in boards:
+            assert b.snapshot().applied_us == (0.0,) * 4
 
 
 @pytest.mark.parametrize("fault", ["drop_arm", "refuse_config"])

@@ -73,9 +73,9 @@ def test_a_board_whose_outputs_stop_following_is_estopped(
         assert code == 2, (out, err)
         assert "played" not in out
         line = _one_line(err)
-        assert "its applied pulses stopped following: channel" in line, line
+        assert "the board stopped following: its applied pulse on channel" in line, line
         if lie == "stick":
-            assert "channel 3 reports" in line, line  # the stuck one, in the leg's numbering
+            assert "channel 3 reads" in line, line  # the stuck one, in the leg's numbering
         assert "the board confirmed its E-STOP" in line, line
         # The last frame the host sent was the E-STOP (keep-alives aside), and the board took it.
         sent = [t for _, t in relay.host_types() if t != native.MsgType.PING]
@@ -172,5 +172,5 @@ def test_the_rule_lets_a_lagging_board_through_and_names_a_stuck_channel() -> No
         q += 40
         verdicts.append(follow.report(t, (q,) * 4, applied))
     first = next(k for k, v in enumerate(verdicts) if v is not None)
-    assert "channel 2 reports" in (verdicts[first] or "")
+    assert "channel 2 reads" in (verdicts[first] or "")
     assert first >= 5

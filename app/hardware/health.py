@@ -39,6 +39,7 @@ __all__ = [
     "FOLLOW_TOLERANCE_US",
     "RETURN_S",
     "SILENT_LIMIT_S",
+    "STOPPED_S",
     "Follow",
     "checked_line",
     "estop_confirmed",
@@ -57,6 +58,9 @@ frame, reports every 20 ms, and slews no faster than the bridge already does."""
 FOLLOW_S = 0.3
 """An output outside the band this long (and on `FOLLOW_REPORTS` reports in a row) is a fault."""
 FOLLOW_REPORTS = 5
+STOPPED_S = 0.1
+"""A stopped board counts as confirmed once it has said its outputs are off for this long (a board
+that turns them on again meanwhile is E-STOPped again by its sender)."""
 RETURN_S = 2.0
 """After a stop, how long the command line waits for a board whose port vanished to come back
 and take its E-STOP before it says the board was left to its own watchdog."""
@@ -130,7 +134,7 @@ class Follow:
             if count + 1 >= self.reports and now - since >= self.limit_s:
                 sent = f"{lo / 4:.1f} µs" if lo == hi else f"{lo / 4:.1f}..{hi / 4:.1f} µs"
                 return (
-                    f"its applied pulses stopped following: channel {ch + 1} reports {a / 4:.1f} µs, "
+                    f"stopped following: its applied pulse on channel {ch + 1} reads {a / 4:.1f} µs, "
                     f"{off / 4:.1f} µs from the {sent} it took, for {now - since:.2f} s (tolerance "
                     f"{self.tolerance_q / 4:g} µs)"
                 )
@@ -157,11 +161,13 @@ def wait_stopped(
 ) -> list[int]:
     """Wait until every board has confirmed its outputs off; the indices of those that did not.
 
-    Boards that answer get `confirm_s`; a board whose link is down gets up to `return_s` to come
-    back and take its E-STOP (the sender sends it first).
+    Confirmed is `estop_confirmed` for `STOPPED_S` on end. Boards that answer get `confirm_s`
+    (from when their link was, or came back, up); a board whose link is down gets up to
+    `return_s` to come back and take its E-STOP (the sender sends it first).
     """
     start = time.monotonic()
     up_since: dict[int, float] | None = None
+    off_since: dict[int, float] = {}
     while True:
         now = time.monotonic()
         verdicts = [estop_confirmed(s) for s in statuses()]
@@ -172,13 +178,17 @@ def wait_stopped(
                 up_since.pop(k, None)
             else:
                 up_since.setdefault(k, now)
-        left = [k for k, v in enumerate(verdicts) if v is not True]
-        # A board that answers gets `confirm_s` from when its link was (or came back) up.
+            if v is True:
+                off_since.setdefault(k, now)
+            else:
+                off_since.pop(k, None)
+        left = [k for k in range(len(verdicts)) if not (k in off_since and now - off_since[k] >= STOPPED_S)]
         given_up = [
-            now - start >= return_s if verdicts[k] is None else now - up_since[k] >= confirm_s for k in left
+            now - start >= return_s if verdicts[k] is None else now - up_since[k] >= confirm_s + STOPPED_S
+            for k in left
         ]
         if all(given_up):
-            return left
+            return [k for k in left if verdicts[k] is not True]
         sleep(0.005)
 
 
