@@ -7,6 +7,7 @@ no pulse leaves any bridge outside its own leg file's limits, however wild the c
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import re
 import time
 from collections.abc import Callable, Iterator
@@ -203,30 +204,70 @@ extreme = st.one_of(
 )
 
 
+@dataclasses.dataclass
+class LimitRig:
+    legs: list[Leg]
+    boards: list[SimBoard]
+    group: BoardGroup
+    rearmed: list[str] = dataclasses.field(default_factory=list)
+    """Why the group had stopped each time it was armed again between examples."""
+
+    def trips(self) -> list[int]:
+        return [b.snapshot().watchdog_trips for b in self.boards]
+
+    def armed(self) -> None:
+        """Armed for the next example: a watchdog trip (a board starved under load) is re-armed."""
+        s = self.group.status()
+        if s.state == "ARMED":
+            return
+        # Only the load's own fault is forgiven; anything else fails the test with its reason.
+        assert s.fault is not None and "watchdog tripped" in s.fault, f"the group stopped: {s.line}"
+        self.rearmed.append(s.fault)
+        self.group.arm()
+
+    tripped: bool = False
+
+    def trip(self) -> None:
+        """What a loaded machine does: the body's clock starved past the boards' 250 ms watchdog."""
+        with self.group.clock.held():
+            time.sleep(0.4)
+        wait(lambda: self.group.status().state == "FAULT", "the group to stop on the trip")
+        self.tripped = True
+
+    def why(self) -> str:
+        return f"watchdog trips per board {self.trips()}, re-armed {len(self.rearmed)} times: {self.rearmed}"
+
+
 @pytest.fixture(scope="module")
-def limit_rig(
-    tmp_path_factory: pytest.TempPathFactory,
-) -> Iterator[tuple[list[Leg], list[SimBoard], BoardGroup]]:
+def limit_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LimitRig]:
     with rig(tmp_path_factory.mktemp("group"), slew=0.0) as (legs, boards, group):
         group.arm()
-        yield legs, boards, group
+        yield LimitRig(legs, boards, group)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.lists(extreme, min_size=24, max_size=24), min_size=1, max_size=10))
-def test_no_pulse_outside_each_channels_limits(limit_rig, commands: list) -> None:
-    legs, boards, group = limit_rig
+def test_no_pulse_outside_each_channels_limits(limit_rig: LimitRig, commands: list) -> None:
+    limit_rig.armed()
+    legs, boards, group = limit_rig.legs, limit_rig.boards, limit_rig.group
     for values in commands:
         group.command(np.array(values).reshape(6, 4))
     counts = [len(b.received_q) for b in boards]
     for b, n in zip(boards, counts, strict=True):
-        b.wait_for(lambda s, b=b, n=n: len(b.received_q) >= n + 2, TIMEOUT)
+        try:
+            b.wait_for(lambda s, b=b, n=n: len(b.received_q) >= n + 2, TIMEOUT)
+        except TimeoutError:
+            pytest.fail(f"a board got no more frames ({group.status().line}); {limit_rig.why()}")
     for leg, b in zip(legs, boards, strict=True):
         received = np.array(b.received_q, dtype=float)
         lo, hi = np.ceil(leg.pulse_min_us * 4), np.floor(leg.pulse_max_us * 4)
-        assert np.all((received >= lo) & (received <= hi)), "a pulse outside its leg file's limits was sent"
+        outside = ~((received >= lo) & (received <= hi))
+        assert not outside.any(), f"a pulse outside its leg file's limits was sent; {limit_rig.why()}"
         applied = b.snapshot().applied_us
-        assert all(leg.pulse_min_us[i] <= applied[i] <= leg.pulse_max_us[i] for i in range(4))
+        inside = all(leg.pulse_min_us[i] <= applied[i] <= leg.pulse_max_us[i] for i in range(4))
+        assert inside, f"an applied pulse outside its limits: {applied}; {limit_rig.why()}"
+    if not limit_rig.tripped:
+        limit_rig.trip()  # once: the next examples must start armed again all the same
 
 
 # ------------------------------------------------------------------------------- antleg hexapod play
