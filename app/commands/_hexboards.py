@@ -5,8 +5,8 @@ in process (`app.hardware.sharedport`, each leg at its `channel_offset`), throug
 `BoardGroup` (`app.hardware.group`): every bridge is connected and handshaken first, then all
 are armed together (only with `--arm`; without it nothing moves), the walk is played on the
 body's one clock, and whatever stops one board stops them all and ends the command with one
-line naming the leg and exit status 2. Success is said only once every board has confirmed
-the last pose.
+line naming the leg, what the E-STOP achieved, and exit status 2. Success is said only once
+every board has confirmed the last pose, and says what was checked (`health.checked_line`).
 """
 
 from __future__ import annotations

@@ -13,8 +13,11 @@ A trajectory that leaves the workspace is refused before anything moves: one lin
 where (time, foot point) and why, and the exit status is 2.
 
 On hardware (`--serial`): the bridge connects and handshakes (no answer: exit 2, one line) and
-reports the board; nothing moves without `--arm`. While playing, a lost link or a bridge FAULT
-ends the run with exit 2 and one line. At the end the leg holds the last pose: nothing more is
+reports the board; nothing moves without `--arm`. While playing, whatever `health.trouble` names
+(a lost link, a FAULT, a board that stopped following, reset, re-armed itself or came back) ends
+the run with exit 2 and one line, and the board is E-STOPped (the line says whether it confirmed,
+waiting up to `health.RETURN_S` for a vanished port). Success says what was checked
+(`health.checked_line`). At the end the leg holds the last pose: nothing more is
 sent, and the native board's watchdog failsafe (`--failsafe`, sent in CONFIG) takes over after
 its hold and relax times; a Maestro or SSC-32 keeps the last pulses. Only Ctrl-C goes limp at
 once: E-STOP, exit 130.

@@ -15,11 +15,13 @@ rules of a body:
   board in one pass, gated: no target leaves until every board reports armed (within
   `arm_timeout_s`), else every board is E-STOPped and `arm` raises, naming the leg.
 - **One stops all.** A monitor thread (50 Hz) checks every board while the group is armed with
-  the single-leg rules (`app.hardware.health.trouble`: FAULT, lost link, a reset or a board's
-  own stop, refused CONFIG, watchdog trips, 1 s of silence) and one more: a board that takes no
-  frame on `miss_limit` ticks in a row. The first trouble E-STOPs every board at once and the
-  group latches FAULT, naming the leg, until the user arms again.
-- **E-STOP** goes to every bridge in one pass and never raises.
+  the single-leg rules (`app.hardware.health.trouble`: FAULT, lost link, a board its bridge
+  stopped itself — applied pulses that stopped following, a reset, its own stop or re-arm, a
+  port that came back —, refused CONFIG, watchdog trips, 1 s of silence) and one more: a board
+  that takes no frame on `miss_limit` ticks in a row. The first trouble E-STOPs every board at
+  once and the group latches FAULT, naming the leg, until the user arms again.
+- **E-STOP** goes to every bridge in one pass and never raises; `unconfirmed` says which boards
+  have not confirmed it (`health.wait_stopped`), giving a vanished port time to come back.
 
 Example:
     >>> from app.kinematics import Leg

@@ -5,6 +5,12 @@
   keep-alive while disarmed or `gated`), the urgent frames (E-STOP, disarm, ARM) at once, and
   reads replies. A lost link (`LinkLost`) disarms and reconnects; any other exception is a
   FAULT: outputs off over a write path of its own, nothing more sent, the reason kept.
+- It stops a board itself, latched until the user arms again: one whose reported applied
+  pulses stop following the targets it took (`health.Follow`, on every TELEM), one that resets
+  or stops on its own while armed, one that turns its outputs on again after it took an
+  outputs-off frame, and one whose port comes back (the first bytes it gets are outputs off,
+  before the handshake). A board with telemetry gets no target after ARM until it has reported
+  where its outputs resumed: the slew and the rule start from there.
 - `FlowWindow`: at most `WINDOW` frames the board has not confirmed (native: TELEM/ACK
   `acked_seq`; Maestro and SSC-32: the reply each frame asks for), and no new frame while the
   OS still holds more than a few frames' bytes (`out_waiting`, where the serial driver can
