@@ -211,7 +211,8 @@ class Bridge:
     def _await_config(self, driver: Driver) -> None:
         """Until the board has taken its CONFIG; a board that refuses it cannot carry this leg."""
         s = self._s
-        deadline = time.monotonic() + self._handshake_s
+        wait_s = self._handshake_s + 1.0  # one round trip after the handshake's, with room for a slow board
+        deadline = time.monotonic() + wait_s
         while True:
             with s.lock:
                 config, fault = s.config, s.fault
@@ -225,7 +226,7 @@ class Bridge:
                 span = ", ".join(
                     f"{a / 4:g}..{b / 4:g}" for a, b in zip(lim.min_q, lim.max_q, strict=True)
                 )
-                why = config if config != "pending" else f"no answer within {self._handshake_s:g} s"
+                why = config if config != "pending" else f"no answer within {wait_s:g} s"
                 raise HardwareError(
                     f"the board did not take its CONFIG ({why}): it cannot carry this leg's limits "
                     f"({span} µs on channels 1..4)"
