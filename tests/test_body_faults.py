@@ -194,21 +194,21 @@ def test_a_lying_returning_or_rearming_board_stops_the_body(fault: str, capsys) 
         _assert_no_target_before_all_armed(relays)
 
 
-@pytest.mark.parametrize("channels", [0, 2, 3, 5, 8, 255])
-def test_a_board_with_the_wrong_channel_count_is_refused_before_anything_moves(channels: int, capsys) -> None:
+def test_a_board_with_the_wrong_channel_count_is_refused_before_anything_moves(capsys) -> None:
     with six_native() as (boards, relays):
-        relays[FAULTY].channels = channels
         relays[FAULTY].fault("channels")
         ports = [a for r in relays for a in ("--serial", r.path)]
-        code, out, err = _play([*ports, "--arm"], capsys)
-        assert code == 2, (out, err)
-        assert err.count("\n") == 1 and ROBOT.names[FAULTY] in err, err
-        assert f"the board reports {channels} channels" in err and "cannot carry this leg" in err, err
-        for r in relays:  # no board was armed or sent a target
-            sent = {ty for _, ty in r.host_types()}
-            assert native.MsgType.ARM not in sent and native.MsgType.SET_TARGETS not in sent, sent
-        for b in boards:
-            assert b.snapshot().applied_us == (0.0,) * 4
+        for channels in (0, 2, 3, 5, 8, 255):
+            relays[FAULTY].channels = channels
+            code, out, err = _play([*ports, "--arm", "--duration", "0.2"], capsys)
+            assert code == 2, (channels, out, err)
+            assert err.count("\n") == 1 and ROBOT.names[FAULTY] in err, err
+            assert f"the board reports {channels} channels" in err and "cannot carry this leg" in err, err
+            for r in relays:  # no board was armed or sent a target
+                sent = {ty for _, ty in r.host_types()}
+                assert native.MsgType.ARM not in sent and native.MsgType.SET_TARGETS not in sent, sent
+            for b in boards:
+                assert b.snapshot().applied_us == (0.0,) * 4
 
 
 @pytest.mark.parametrize("fault", ["drop_arm", "refuse_config"])
