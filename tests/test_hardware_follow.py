@@ -12,15 +12,18 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 from boards import Board
 
+from app.boards.simboard import SimBoard
 from app.cli import main
 from app.hardware import native
 from app.hardware.bridge import Bridge
 from app.hardware.health import FOLLOW_TOLERANCE_US, Follow
 from app.kinematics import Leg
+from app.legfile import default_leg_path
 from tests.relay import FaultRelay
 
 PLAY = ["play", "circle-xz", "--duration", "3", "--rate", "50"]
@@ -174,3 +177,25 @@ def test_the_rule_lets_a_lagging_board_through_and_names_a_stuck_channel() -> No
     first = next(k for k, v in enumerate(verdicts) if v is not None)
     assert "channel 2 reads" in (verdicts[first] or "")
     assert first >= 5
+
+
+def test_a_board_armed_again_at_the_pose_it_held_follows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Armed while it still holds an earlier run's last pose (about 240 µs from home): no false alarm.
+
+    At 200 µs/s the board would lag the bridge's targets for about 0.6 s were the bridge to start
+    from home: the bridge starts where the board reports its outputs resumed, so nothing lags.
+    """
+    leg = tmp_path / "slow.toml"
+    leg.write_text(default_leg_path().read_text().replace("slew_us_per_s = 4000.0", "slew_us_per_s = 200.0"))
+    with SimBoard("native") as board:
+        first = ["play", "--leg", str(leg), "circle-xz", "--duration", "0.5", "--serial", board.path]
+        assert main([*first, "--arm", "--failsafe", "hold"]) == 0
+        held = board.snapshot()
+        assert held.state in ("ACTIVE", "HOLD") and all(held.applied_us)
+        again = ["play", "--leg", str(leg), "line-z", "--duration", "0.5", "--serial", board.path, "--arm"]
+        code = main(again)
+        out, err = capsys.readouterr()
+        assert code == 0, (out, err)
+        assert "its applied pulses followed the targets it took within 10 µs" in out, out

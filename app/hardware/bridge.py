@@ -92,6 +92,11 @@ class Bridge:
         if not 0 <= slew_us_per_s < math.inf:
             raise ValueError(f"slew_us_per_s must be finite and >= 0, got {slew_us_per_s}")
         self._rate_hz = float(rate_hz)
+        # The bridge slews no faster than the board's own limit, which CONFIG rounds to whole
+        # quarter-µs per 20 ms frame: a host ahead of the board would leave it ever further
+        # behind, and the board would look as if it had stopped following (`health.Follow`).
+        board_us_per_s = _board_slew_q(slew_us_per_s) / 4.0 / 0.020
+        slew_us_per_s = min(slew_us_per_s, board_us_per_s)
         self._slew_step_us = slew_us_per_s / self._rate_hz if slew_us_per_s > 0 else math.inf
         self._reconnect_s = reconnect_s
         self._handshake_s = handshake_s

@@ -46,7 +46,7 @@ import numpy.typing as npt
 from app.hardware import HardwareError
 from app.hardware.bridge import Bridge, BridgeStatus
 from app.hardware.clock import TickClock
-from app.hardware.health import trouble, wait_stopped
+from app.hardware.health import estop_confirmed, trouble, wait_stopped
 from app.hardware.observer import BoardObserver
 from app.hardware.sharedport import SharedPort
 from app.kinematics import Leg
@@ -268,6 +268,8 @@ class BoardGroup:
             self._armed = False
             self._estop = True
         self._stop_all()
+        if confirm_s <= 0:  # never wait: the E-STOP button's callback returns at once
+            return all(estop_confirmed(b.status()) is True for b in self.bridges)
         return not self.unconfirmed(confirm_s=confirm_s)
 
     def unconfirmed(self, *, confirm_s: float, return_s: float = 0.0) -> tuple[str, ...]:
