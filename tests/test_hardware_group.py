@@ -404,8 +404,9 @@ def test_hexapod_play_on_one_maestro(tmp_path: Path, capsys) -> None:
         robot.write_text(text)
         code, out, err = _play(["--robot", str(robot), "--duration", "0.3", "--arm"], capsys)
         assert code == 0 and re.search(
-            r"played 15 frames in \d+ ticks on 1 board: the maestro answered the last pose's Get Errors "
-            r"\(it reports no applied pulses here, so they were not checked\)",
+            r"played 15 frames in \d+ ticks on 1 board: the maestro answered every frame \(Get Errors\) and "
+            r"reported outputting the last pose \(Get Position\); it reports nothing while moving, so "
+            r"following was not checked",
             out,
         ), (out, err)
         with board._lock:

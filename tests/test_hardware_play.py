@@ -106,8 +106,21 @@ def test_arm_needs_serial(capsys: pytest.CaptureFixture[str]) -> None:
 def test_other_protocols_play_and_hold(capsys: pytest.CaptureFixture[str]) -> None:
     with SimBoard("maestro") as board:
         assert main([*PLAY, "--serial", board.path, "--protocol", "maestro", "--arm"]) == 0
-        assert "keeps the last pulses" in capsys.readouterr().out
+        out = capsys.readouterr().out
+        assert "keeps the last pulses" in out
+        assert "reported outputting the last pose (Get Position)" in out and "was not checked" in out
         assert all(board.snapshot().applied_us), "a Maestro went limp at the end of play"
+
+
+def test_a_maestro_that_does_not_output_the_last_pose_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    """Its own limits (set in its settings, out of the app's reach) clamp the pose: Get Position says so."""
+    with SimBoard("maestro", limits_us=(1300.0, 1700.0)) as board:
+        assert main([*PLAY, "--serial", board.path, "--protocol", "maestro", "--arm"]) == 2
+        out, err = capsys.readouterr()
+        line = one_line(err)
+        assert "played" not in out
+        assert "did not confirm the last pose" in line and "(Get Position), not the" in line, line
+        assert "the board confirmed its E-STOP" in line and not any(board.snapshot().applied_us)
 
 
 def test_fault_during_play_is_exit_2(

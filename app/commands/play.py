@@ -347,9 +347,12 @@ def _play_armed(
     # The last pose must have reached the board (after slew) before we stop sending.
     slew = leg.spec.limits.slew_us_per_s
     settle_s = 2.0 + (1000.0 / slew if slew > 0 else 0.0)  # time to slew 1000 µs, and some
-    _wait_for(
-        bridge, lambda s: bridge.settled(), settle_s, "the board did not confirm the last pose", trips=trips
-    )
+    try:
+        failure = "the board did not confirm the last pose"
+        _wait_for(bridge, lambda s: bridge.settled(), settle_s, failure, trips=trips)
+    except UsageError as exc:
+        why = bridge.unsettled()
+        raise UsageError(f"{exc}: {why}" if why else str(exc)) from None
     return player
 
 

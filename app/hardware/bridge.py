@@ -360,14 +360,47 @@ class Bridge:
         want = cal.quarter(np.array(target, dtype=float))
         if not (sent_q == want and settled_q == want):
             return False
+        tol = FOLLOW_TOLERANCE_US * 4.0
+        if driver is not None and hasattr(driver, "positions"):
+            # A Maestro says what it outputs when asked (Get Position): ask once the last target
+            # is confirmed, and again while its own speed limit is still on the way there.
+            with s.lock:
+                asked, got = s.positions_asked, s.positions_q
+                if (
+                    got is not None
+                    and asked == want
+                    and all(abs(a - w) <= tol for a, w in zip(got, want, strict=True))
+                ):
+                    return True
+                if not s.positions_pending and (got is not None or asked != want):
+                    s.positions_pending = True
+            self._wake()
+            return False
         if driver is None or not driver.has_telemetry:
             return True
-        tol = FOLLOW_TOLERANCE_US * 4.0
         return (
             telem is not None
             and telem.state == BoardState.ACTIVE
             and all(abs(a - w) <= tol for a, w in zip(telem.applied_q, want, strict=True))
         )
+
+    def unsettled(self) -> str | None:
+        """Why the last pose is not confirmed as applied, in a few words (None: it is, or unknown)."""
+        s = self._s
+        with s.lock:
+            cal, target, telem, got = s.cal, s.target_us, s.telem, s.positions_q
+            driver = s.driver
+        if cal is None or target is None or driver is None:
+            return None
+        want = cal.quarter(np.array(target, dtype=float))
+        seen = got if hasattr(driver, "positions") else (telem.applied_q if telem is not None else None)
+        if seen is None:
+            return None
+        how = "Get Position" if hasattr(driver, "positions") else "TELEM"
+        for ch, (a, w) in enumerate(zip(seen, want, strict=True), start=1):
+            if abs(a - w) > FOLLOW_TOLERANCE_US * 4.0:
+                return f"channel {ch} outputs {a / 4:.1f} µs ({how}), not the {w / 4:.1f} µs sent"
+        return None
 
     def status(self) -> BridgeStatus:
         """A consistent snapshot (cheap: the GUI may call it at its refresh rate)."""

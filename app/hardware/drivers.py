@@ -85,6 +85,8 @@ class Reply:
     """SSC-32's answer to `Q`."""
     text: str | None = None
     """SSC-32's answer to `VER`."""
+    positions_q: tuple[int, ...] | None = None
+    """Maestro's answer to Get Position on app channels 1..4 (quarter-µs): the pulses it outputs."""
     seq: int | None = None
     """The native board's own sequence number of the frame (kept in the flight log)."""
 
@@ -262,11 +264,20 @@ class _FifoRepliesDriver(Driver):
         self._queries = 0
         self._replies = 0
         self._errors = 0
+        self._kinds: dict[int, str] = {}
+        """What an unanswered query other than the usual one asked (`positions`), by token."""
 
-    def _query(self, data: bytes) -> Outgoing:
+    def _query(self, data: bytes, kind: str = "") -> Outgoing:
         token = self._queries & 0xFFFF
         self._queries += 1
+        if kind:
+            self._kinds[token] = kind
+        else:
+            self._kinds.pop(token, None)  # (a copy that measured a frame may have used the token)
         return Outgoing(data, token=token)
+
+    def _next_kind(self) -> str:
+        return self._kinds.get(self._replies & 0xFFFF, "")
 
     def _next_token(self) -> int | None:
         if self._replies >= self._queries:
@@ -274,6 +285,7 @@ class _FifoRepliesDriver(Driver):
             return None
         token = self._replies & 0xFFFF
         self._replies += 1
+        self._kinds.pop(token, None)
         return token
 
     def forget_replies(self) -> int:
@@ -281,6 +293,7 @@ class _FifoRepliesDriver(Driver):
         lost = self._queries - self._replies
         self._replies = self._queries
         self._errors += lost
+        self._kinds.clear()
         return lost
 
     @property
@@ -349,10 +362,21 @@ class MaestroDriver(_FifoRepliesDriver):
     def ping(self) -> Outgoing:
         return self._query(maestro.get_errors())
 
+    def positions(self) -> Outgoing:
+        """Get Position on the leg's four channels: the pulses the Maestro outputs now (8 bytes back)."""
+        return self._query(b"".join(maestro.get_position(ch) for ch in self.limits.controller), "positions")
+
     def feed(self, data: bytes) -> list[Reply]:
         self._buf += data
         out = []
         while len(self._buf) >= 2:
+            if self._next_kind() == "positions":
+                if len(self._buf) < 8:
+                    break
+                values = [self._buf[i] | (self._buf[i + 1] << 8) for i in range(0, 8, 2)]
+                del self._buf[:8]
+                out.append(Reply(self._next_token(), positions_q=tuple(values)))
+                continue
             bits = self._buf[0] | (self._buf[1] << 8)
             del self._buf[:2]
             token = self._next_token()

@@ -371,8 +371,10 @@ class BoardGroup:
             self.clock.set_source(None)
         self._raise_if_stopped(played[0], len(q))
         if not self.settle():
-            late = [n for n, b in zip(self.names, self.bridges, strict=True) if not b.settled()]
-            self._fail(f"{', '.join(late) or 'a board'} did not confirm the last pose")
+            pairs = zip(self.names, self.bridges, strict=True)
+            late = [(n, b.unsettled()) for n, b in pairs if not b.settled()]
+            said = ", ".join(n if why is None else f"{n} ({why})" for n, why in late)
+            self._fail(f"{said or 'a board'} did not confirm the last pose")
             self._raise_if_stopped(played[0], len(q))
         return played[0]
 

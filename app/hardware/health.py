@@ -217,11 +217,16 @@ def checked_line(statuses: Sequence[BridgeStatus]) -> str:
         )
     others = sorted({s.protocol for s in statuses if not s.telemetry and s.protocol})
     for name in others:
-        answer = {"maestro": "Get Errors", "ssc32": "Q"}.get(name, "its query")
-        parts.append(
-            f"the {name} answered the last pose's {answer} (it reports no applied pulses here, so "
-            "they were not checked)"
-        )
+        if name == "maestro":
+            parts.append(
+                "the maestro answered every frame (Get Errors) and reported outputting the last pose "
+                "(Get Position); it reports nothing while moving, so following was not checked"
+            )
+        else:
+            parts.append(
+                f"the {name} answered the last pose's Q (it reports no applied pulses, so they were "
+                "not checked)"
+            )
     return "; ".join(parts) or "nothing was reported"
 
 

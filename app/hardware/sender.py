@@ -415,6 +415,8 @@ class Sender:
                 self.s.board_errors = (self.s.board_errors or 0) | reply.error_bits
             if reply.info is not None:
                 self.s.firmware = reply.info.firmware
+            if reply.positions_q is not None:
+                self.s.positions_q = reply.positions_q
             telem = reply.telemetry
             off = self.s.off_token
             if off is not None and token is not None and seq_after(token, off):
@@ -503,9 +505,17 @@ class Sender:
             arm = self.s.arm_pending and not off
             if arm:
                 self.s.arm_pending = False
+            ask, self.s.positions_pending = self.s.positions_pending, False
+            if ask:
+                self.s.positions_asked, self.s.positions_q = self.s.sent_q, None
         self._stage = "encode"
         if off:
             self._write(link, driver.off(), sent_q=(0, 0, 0, 0))
+            if self._pending:
+                return
+        positions = getattr(driver, "positions", None)
+        if ask and positions is not None and not off:
+            self._write(link, positions())
             if self._pending:
                 return
         if arm:

@@ -182,6 +182,12 @@ class Shared:
         """The newest outputs-off frame sent on this link (its token)."""
         self.off_confirmed = False
         """The board answered that frame, or a later one, with its outputs off."""
+        self.positions_pending = False
+        """A Maestro's Get Position is to be sent (see `Bridge.settled`)."""
+        self.positions_asked: tuple[int, ...] | None = None
+        """The pulses sent when the last Get Position was asked."""
+        self.positions_q: tuple[int, ...] | None = None
+        """The Maestro's answer to it: the pulses it outputs (app order, quarter-µs)."""
         self.reset_counters()
 
     def reset_counters(self) -> None:
