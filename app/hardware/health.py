@@ -14,7 +14,10 @@ the output there); an output further than `FOLLOW_TOLERANCE_US` outside that ban
 `FOLLOW_REPORTS` reports in a row spanning `FOLLOW_S` is not following: frozen, stuck or
 far from what it was sent. The sender checks it on every TELEM and E-STOPs the board itself.
 
-`estop_confirmed` says whether a stopped board has said its outputs are off.
+`estop_confirmed` says whether a stopped board has said its outputs are off, `wait_stopped` waits
+for every board to say so (giving a vanished port `RETURN_S` to come back and take its E-STOP),
+`stop_line` puts the outcome in a few words, and `checked_line` says what a successful run
+checked on each protocol, and no more.
 
 Example:
     >>> from app.hardware.bridge import Bridge
