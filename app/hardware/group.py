@@ -15,11 +15,13 @@ rules of a body:
   board in one pass, gated: no target leaves until every board reports armed (within
   `arm_timeout_s`), else every board is E-STOPped and `arm` raises, naming the leg.
 - **One stops all.** A monitor thread (50 Hz) checks every board while the group is armed with
-  the single-leg rules (`app.hardware.health.trouble`: FAULT, lost link, a reset or a board's
-  own stop, refused CONFIG, watchdog trips, 1 s of silence) and one more: a board that takes no
-  frame on `miss_limit` ticks in a row. The first trouble E-STOPs every board at once and the
-  group latches FAULT, naming the leg, until the user arms again.
-- **E-STOP** goes to every bridge in one pass and never raises.
+  the single-leg rules (`app.hardware.health.trouble`: FAULT, lost link, a board its bridge
+  stopped itself — applied pulses that stopped following, a reset, its own stop or re-arm, a
+  port that came back —, refused CONFIG, watchdog trips, 1 s of silence) and one more: a board
+  that takes no frame on `miss_limit` ticks in a row. The first trouble E-STOPs every board at
+  once and the group latches FAULT, naming the leg, until the user arms again.
+- **E-STOP** goes to every bridge in one pass and never raises; `unconfirmed` says which boards
+  have not confirmed it (`health.wait_stopped`), giving a vanished port time to come back.
 
 Example:
     >>> from app.kinematics import Leg
@@ -44,7 +46,7 @@ import numpy.typing as npt
 from app.hardware import HardwareError
 from app.hardware.bridge import Bridge, BridgeStatus
 from app.hardware.clock import TickClock
-from app.hardware.health import trouble
+from app.hardware.health import estop_confirmed, trouble, wait_stopped
 from app.hardware.observer import BoardObserver
 from app.hardware.sharedport import SharedPort
 from app.kinematics import Leg
@@ -266,12 +268,22 @@ class BoardGroup:
             self._armed = False
             self._estop = True
         self._stop_all()
-        deadline = time.monotonic() + confirm_s
-        while True:
-            on = [s for s in (b.status() for b in self.bridges) if s.connected and s.outputs_on]
-            if not on or time.monotonic() >= deadline:
-                return not on
-            self._stop.wait(0.005)
+        if confirm_s <= 0:  # never wait: the E-STOP button's callback returns at once
+            return all(estop_confirmed(b.status()) is True for b in self.bridges)
+        return not self.unconfirmed(confirm_s=confirm_s)
+
+    def unconfirmed(self, *, confirm_s: float, return_s: float = 0.0) -> tuple[str, ...]:
+        """The boards that have not confirmed their outputs off within `confirm_s`, by name.
+
+        A board whose port has vanished gets up to `return_s` to come back and take its E-STOP.
+        """
+        left = wait_stopped(
+            lambda: [b.status() for b in self.bridges],
+            confirm_s=confirm_s,
+            return_s=return_s,
+            sleep=self._stop.wait,
+        )
+        return tuple(self.names[k] for k in left)
 
     def _stop_all(self) -> None:
         with contextlib.suppress(Exception):
@@ -359,8 +371,10 @@ class BoardGroup:
             self.clock.set_source(None)
         self._raise_if_stopped(played[0], len(q))
         if not self.settle():
-            late = [n for n, b in zip(self.names, self.bridges, strict=True) if not b.settled()]
-            self._fail(f"{', '.join(late) or 'a board'} did not confirm the last pose")
+            pairs = zip(self.names, self.bridges, strict=True)
+            late = [(n, b.unsettled()) for n, b in pairs if not b.settled()]
+            said = ", ".join(n if why is None else f"{n} ({why})" for n, why in late)
+            self._fail(f"{said or 'a board'} did not confirm the last pose")
             self._raise_if_stopped(played[0], len(q))
         return played[0]
 

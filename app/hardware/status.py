@@ -88,6 +88,18 @@ class BridgeStatus:
     """Whether the board took its configuration (CONFIG): `pending`, `ok` or `refused (...)`."""
     missed_ticks_in_a_row: int = 0
     """Ticks in a row whose frame the board could not take (it is not reading)."""
+    stopped: str | None = None
+    """Why the bridge E-STOPped the board itself (it stopped following, reset, stopped or re-armed
+    on its own, came back on a port that had vanished); None otherwise. Cleared by ARM."""
+    telemetry: bool = False
+    """The protocol reports the pulses the board applies (native TELEM)."""
+    follow_checked: int = 0
+    """Reports of applied pulses compared with the targets taken since ARM (`health.Follow`)."""
+    follow_worst_us: float = 0.0
+    """The furthest (µs) a reported applied pulse lay outside the targets taken, since ARM."""
+    off_confirmed: bool = False
+    """The board answered the newest outputs-off frame (or a later one) with its outputs off:
+    native, a TELEM after it; Maestro and SSC-32, the reply to its query (they report no state)."""
 
 
 def status_line(s: BridgeStatus) -> str:
@@ -162,6 +174,20 @@ class Shared:
         self.fault_off = True
         self.error: str | None = None
         self.sticky: list[str] = []
+        self.stopped: str | None = None
+        """Why the sender E-STOPped the board itself (see `BridgeStatus.stopped`)."""
+        self.follow_checked = 0
+        self.follow_worst_q = 0.0
+        self.off_token: int | None = None
+        """The newest outputs-off frame sent on this link (its token)."""
+        self.off_confirmed = False
+        """The board answered that frame, or a later one, with its outputs off."""
+        self.positions_pending = False
+        """A Maestro's Get Position is to be sent (see `Bridge.settled`)."""
+        self.positions_asked: tuple[int, ...] | None = None
+        """The pulses sent when the last Get Position was asked."""
+        self.positions_q: tuple[int, ...] | None = None
+        """The Maestro's answer to it: the pulses it outputs (app order, quarter-µs)."""
         self.reset_counters()
 
     def reset_counters(self) -> None:
@@ -276,5 +302,10 @@ class Shared:
                 silent_s=silent,
                 config=self.config,
                 missed_ticks_in_a_row=self.missed_run,
+                stopped=self.stopped,
+                telemetry=driver is not None and driver.has_telemetry,
+                follow_checked=self.follow_checked,
+                follow_worst_us=self.follow_worst_q / 4.0,
+                off_confirmed=self.off_confirmed,
             )
         return dataclasses.replace(status, line=status_line(status))
