@@ -22,6 +22,7 @@ from distributed import Client
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from app.commands import _studyshow
 from app.commands._output import dumps, tidy
 from app.commands._settings import output_file
 from app.commands.errors import UsageError
@@ -66,10 +67,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"run at most N points (default {DEFAULT_MAX_POINTS}; more are refused before any runs)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    _studyshow.add_arguments(parser)  # `antleg study show RESULTS`: the results in the browser
 
 
 def run(args: argparse.Namespace) -> int:
-    """Plan, check, run and report."""
+    """Plan, check, run and report (or `show` a results folder)."""
+    shown_code = _studyshow.run_if_show(args)
+    if shown_code is not None:
+        return shown_code
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
         raise UsageError(f"--workers must be within 1..{MAX_WORKERS}, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
