@@ -12,7 +12,7 @@ from studyfolder import FEMURS_MM, write_study  # tests/studyfolder.py
 
 from app.cli import main
 from app.study.points import point_of
-from app.viewer.study.data import StudyData, StudyViewError
+from app.viewer.study import StudyData, StudyViewError, start
 
 
 def _cli(argv: list[str]) -> tuple[int, str, str]:
@@ -76,3 +76,20 @@ def test_a_row_rebuilds_its_point_with_the_studys_fixed_values(tmp_path):
         assert point.seed == row["seed"]
         assert point.walk.gait.stride_mm == 10.0  # [fixed] of the study file
     np.testing.assert_array_equal(data.values("seed"), [0, 1, 0, 1, 0, 1])
+
+
+def test_values_the_page_did_not_offer_are_ignored(tmp_path):
+    # A client can send any value for a dropdown or slider: the view keeps what it shows.
+    view = start(StudyData.load(write_study(tmp_path)), host="127.0.0.1", port=0)
+    try:
+        plot, chosen, x = view.plot.content, view.chosen, view.x.value
+        view.x.value = "status"  # a column, but not a number
+        view.y_dir.value = "sideways"
+        assert (view.x.value, view.y_dir.value, view.plot.content) == (x, "maximised", plot)
+        view.slider.value = 99
+        assert view.chosen == chosen == view.slider.value
+        assert view.row.content.startswith(f"<b>row {chosen}</b>")
+        view.y_dir.value = "minimised"  # an offered value does redraw
+        assert view.plot.content != plot
+    finally:
+        view.close()

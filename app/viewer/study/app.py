@@ -185,7 +185,10 @@ class StudyView:
         camera.near = 1.0
         camera.far = 100.0 * reach
 
-        for handle in (self.x, self.x_dir, self.y, self.y_dir):
+        self._axis_handles = (self.x, self.x_dir, self.y, self.y_dir)
+        self._axes_shown: tuple[Any, ...] | None = None
+        """The last values drawn (put back when a client sends one the page did not offer)."""
+        for handle in self._axis_handles:
             handle.on_update(self._axes_changed)
         self.slider.on_update(self._slider_moved)
         self.next_front.on_click(self._next_on_front)
@@ -202,12 +205,11 @@ class StudyView:
 
     def _slider_moved(self, _: Any) -> None:
         value = self.slider.value
-        if not isinstance(value, (int, float)) or not math.isfinite(value):
-            return
-        index = round(value)
-        if not 0 <= index < len(self.data.rows):
-            return
+        index = round(value) if isinstance(value, (int, float)) and math.isfinite(value) else -1
         with self._lock:
+            if not 0 <= index < len(self.data.rows):
+                self.slider.value = self.chosen  # put the chosen row back
+                return
             if index != self.chosen:
                 self._choose(index)
 
@@ -229,11 +231,14 @@ class StudyView:
     def _redraw_plot(self) -> None:
         x = self._axis(self.x.value, self.x_dir.value)
         y = self._axis(self.y.value, self.y_dir.value)
-        if x is None or y is None:
-            self.plot.content = (
-                "<p>no numeric columns to draw</p>" if not self._columns else self.plot.content
-            )
+        if x is None or y is None:  # not a column or direction the page offered: put the last back
+            if not self._columns:
+                self.plot.content = "<p>no numeric columns to draw</p>"
+            for handle, value in zip(self._axis_handles, self._axes_shown or (), strict=False):
+                if handle.value != value:
+                    handle.value = value  # fires _axes_changed again, with a valid value
             return
+        self._axes_shown = tuple(h.value for h in self._axis_handles)
         xs, ys = self._columns[x[0]], self._columns[y[0]]
         self.front = pareto_front(np.column_stack([xs, ys]), maximise=(x[1], y[1]))
         self.plot.content = scatter_svg(
