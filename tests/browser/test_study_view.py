@@ -49,13 +49,15 @@ def _label(page, text: str):
 def _choose(page, label: str, option: str) -> None:
     item = page.get_by_role("option", name=option, exact=True)
     for _ in range(3):
-        page.locator(f'[id="{_label(page, label).get_attribute("for")}"]').click()
+        # force: under load the software renderer's frames are too slow for playwright's
+        # "stable" check (two equal frames), though the box has long stopped moving.
+        page.locator(f'[id="{_label(page, label).get_attribute("for")}"]').click(force=True)
         try:
             item.wait_for(timeout=5000)
             break
         except Exception:
             page.keyboard.press("Escape")
-    item.click()
+    item.click(force=True)
 
 
 def _page_extent(page, root: str) -> np.ndarray:
@@ -106,6 +108,8 @@ def test_scatter_axis_and_a_chosen_points_leg(browser, view):
         page.goto(view.server.url())
         page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
         page.locator("svg.study-scatter").wait_for(timeout=60_000)
+        # The software-WebGL notice covers the panel's corner (hidden, not clicked: quicker).
+        page.add_style_tag(content=".mantine-Notification-root { display: none !important; }")
         # Six points, the default axes (V_fixed and V_free, both maximised): the longest femur wins.
         assert page.locator("svg.study-scatter circle[data-row]:not(.chosen)").count() == 6
         assert view.chosen == 4  # the first front point in the rows' order (femur 30, seed 0)
@@ -132,8 +136,6 @@ def test_scatter_axis_and_a_chosen_points_leg(browser, view):
         assert np.all(np.isfinite(paper)) and not np.allclose(paper, expected, rtol=0.01)
 
         SHOTS.mkdir(parents=True, exist_ok=True)
-        # The software-WebGL notice covers the panel's corner (hidden, not clicked: quicker).
-        page.add_style_tag(content=".mantine-Notification-root { display: none !important; }")
         page.wait_for_timeout(1500)  # a few frames of the software renderer
         page.screenshot(path=str(SHOTS / "study.png"))
     finally:
