@@ -4,18 +4,25 @@
 a crash) the log is closed with how it ended. A log that could not be written whole (a full
 disk) is reported in one line and, if the run itself went well, ends the command with exit 2:
 the run happened, its record did not.
+
+The log is one of the command's outputs (`app.commands._files`): checked with the others before
+the run, written under a temporary name beside it (`FILE.mcap.XXXXXXXX.partial`, readable up to
+its last complete chunk should the process be killed outright) and renamed into place when the
+run ends, however it ends. `--log -` writes the log to standard output (a pipe, not a terminal).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import sys
 from collections.abc import Iterator
-from typing import TextIO
+from typing import BinaryIO, TextIO
 
 import numpy as np
 
+from app.commands._files import Output, Outputs, Pending, plan_outputs
 from app.commands._settings import output_file
 from app.commands.errors import UsageError
 from app.flightlog.description import hexapod_urdf, with_mesh_uris
@@ -25,8 +32,18 @@ from app.hexapod.play import Recording
 from app.hexapod.robot import Robot
 from app.kinematics import Leg
 from app.model import resolve_urdf
+from app.textfile import shown
 
-__all__ = ["RunEnd", "add_log_argument", "hexapod_info", "leg_info", "log_walk", "logged_run", "open_log"]
+__all__ = [
+    "RunEnd",
+    "add_log_argument",
+    "hexapod_info",
+    "leg_info",
+    "log_output",
+    "log_walk",
+    "logged_run",
+    "open_log",
+]
 
 
 def add_log_argument(parser: argparse.ArgumentParser, *, default: object = None) -> None:
@@ -41,18 +58,80 @@ def add_log_argument(parser: argparse.ArgumentParser, *, default: object = None)
     )
 
 
+def log_output(args: argparse.Namespace) -> Output:
+    """`--log` as one of the command's outputs (`app.commands._files.plan_outputs`)."""
+    return Output("--log", getattr(args, "log", None) or None, binary=True, what="an MCAP log")
+
+
+class _FileLog(Recorder):
+    """A recorder writing a temporary file that is renamed to the log's name when it is closed."""
+
+    def __init__(self, pending: Pending, name: str, robot: RobotInfo, **kwargs: object) -> None:
+        self._pending, self._name = pending, name
+        try:
+            super().__init__(pending.temp, robot, **kwargs)  # type: ignore[arg-type]
+        except LogError as exc:
+            pending.discard()
+            why = str(exc).removeprefix(f"--log {shown(pending.temp)}: ")
+            raise UsageError(f"--log {shown(name)}: {why}") from None
+        except BaseException:
+            pending.discard()
+            raise
+
+    def close(self, *, how: str) -> LogReport:
+        """Close the log, then put it in place (see `Recorder.close`)."""
+        report = super().close(how=how)
+        if self._pending.done:
+            return dataclasses.replace(report, path=self._name)
+        try:
+            self._pending.commit()
+        except OSError as exc:
+            why = f"not put in place ({exc.strerror or exc}); it is {shown(self._pending.temp)}"
+            return dataclasses.replace(report, path=self._name, error=report.error or why)
+        return dataclasses.replace(report, path=self._name)
+
+
+class _StdoutLog(Recorder):
+    """A recorder writing standard output (`--log -`): its report names it and counts its bytes."""
+
+    def __init__(self, stream: BinaryIO, robot: RobotInfo, **kwargs: object) -> None:
+        self._counted = stream
+        try:
+            super().__init__(stream, robot, **kwargs)  # type: ignore[arg-type]
+        except LogError as exc:
+            raise UsageError(str(exc).replace("<stream>", "-", 1)) from None
+
+    def close(self, *, how: str) -> LogReport:
+        """Close the log (see `Recorder.close`)."""
+        report = super().close(how=how)
+        return dataclasses.replace(report, path="standard output", bytes=self._counted.tell())
+
+
 def open_log(
-    args: argparse.Namespace, robot: RobotInfo, *, ticks_from_commands: bool = False
+    args: argparse.Namespace,
+    robot: RobotInfo,
+    *,
+    outputs: Outputs | None = None,
+    ticks_from_commands: bool = False,
 ) -> Recorder | None:
-    """The recorder `--log` asks for (None without it); UsageError in one line if it cannot be written."""
-    path = getattr(args, "log", None)
-    if not path:
+    """The recorder `--log` asks for (None without it); UsageError in one line if it cannot be written.
+
+    `outputs`: the command's checked outputs, `--log` among them (None: the log is the only one).
+    """
+    if not getattr(args, "log", None):
         return None
+    if outputs is None:
+        outputs = plan_outputs([log_output(args)], force=bool(getattr(args, "force", False)))
     command = getattr(args, "_prog", "antleg").removeprefix("antleg ")
+    if outputs.to_stdout("--log"):
+        return _StdoutLog(
+            outputs.stdout_stream(), robot, command=command, ticks_from_commands=ticks_from_commands
+        )
     try:
-        return Recorder(path, robot, command=command, ticks_from_commands=ticks_from_commands)
-    except LogError as exc:
-        raise UsageError(str(exc)) from None
+        pending = outputs.pending("--log")
+    except OSError as exc:
+        raise UsageError(f"--log {outputs.name('--log')}: {exc.strerror or exc}") from None
+    return _FileLog(pending, args.log, robot, command=command, ticks_from_commands=ticks_from_commands)
 
 
 def _description(leg: Leg) -> tuple[str, dict[str, str]]:

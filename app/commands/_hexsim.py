@@ -15,18 +15,19 @@ from __future__ import annotations
 import argparse
 import math
 
-from app.commands._flightlog import add_log_argument, hexapod_info, logged_run, open_log
+from app.commands._files import Output, Outputs, add_force_argument, plan_outputs
+from app.commands._flightlog import add_log_argument, hexapod_info, log_output, logged_run, open_log
 from app.commands._output import dumps, tidy
+from app.commands._settings import output_file
 from app.commands.errors import UsageError
 from app.flightlog.messages import quaternion_xyzw
 from app.hexapod.robot import Robot
 from app.hexapod.settings import Walk
-from app.physics.export import write_sim_csv
+from app.physics.export import sim_csv
 from app.physics.mjcf import ModelOptions
 from app.physics.sim import SimulationDiverged
 from app.physics.sweep import SWEEP_STEPS, SweepResult, body_mass_limit, torque_limit, with_body_mass
 from app.physics.walk import MAX_CYCLES, Figures, Run, check_size, figures
-from app.textfile import shown
 
 __all__ = ["DT_RANGE_S", "add_arguments", "run"]
 
@@ -53,9 +54,17 @@ def add_arguments(sim: argparse.ArgumentParser) -> None:
         "--sweep", choices=SWEEPS, default=None, help="bisect the heaviest body or weakest servo"
     )
     sim.add_argument("--json", action="store_true", help="print one JSON object")
-    sim.add_argument("--export", metavar="FILE.csv", help="play's columns plus the simulated body and feet")
-    sim.add_argument("--record", metavar="FILE.viser", help="a recording of the simulated walk")
+    sim.add_argument(
+        "--export",
+        type=output_file,
+        metavar="FILE.csv",
+        help="play's columns plus the simulated body and feet",
+    )
+    sim.add_argument(
+        "--record", type=output_file, metavar="FILE.viser", help="a recording of the simulated walk"
+    )
     add_log_argument(sim, default=argparse.SUPPRESS)
+    add_force_argument(sim, default=argparse.SUPPRESS)
 
 
 def options(args: argparse.Namespace) -> ModelOptions:
@@ -88,16 +97,33 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
         raise UsageError("--export, --record and --log take one gait: add --gait")
     if getattr(args, "log", None) and args.sweep:
         raise UsageError("--log records one simulated walk, not a sweep")
+    outputs = plan_outputs(
+        [
+            Output("--export", args.export, binary=False),
+            Output("--record", args.record, binary=True, what="a .viser recording"),
+            log_output(args),
+        ],
+        inputs=[getattr(args, "robot", None), getattr(args, "leg", None)],
+        force=bool(getattr(args, "force", False)),
+        stdout_for="--json" if args.json else None,
+    )
+    with outputs.people_on_stderr():
+        return _run(robot, args, walks, opt, outputs)
+
+
+def _run(
+    robot: Robot, args: argparse.Namespace, walks: dict[str, Walk], opt: ModelOptions, outputs: Outputs
+) -> int:
     try:
         if args.sweep:
             return _sweep(robot, args, walks, opt)
         results = {name: _figures(robot, args, w, opt) for name, w in walks.items()}
         if args.export or args.record:
             (fig,) = results.values()
-            _outputs(robot, args, fig)
+            _outputs(robot, args, fig, outputs)
         if getattr(args, "log", None):
             (fig,) = results.values()
-            _log(robot, args, fig.run)
+            _log(robot, args, fig.run, outputs)
     except SimulationDiverged as exc:
         raise UsageError(str(exc)) from None
     except ValueError as exc:
@@ -136,28 +162,22 @@ def _figures(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptio
     )
 
 
-def _outputs(robot: Robot, args: argparse.Namespace, fig: Figures) -> None:
+def _outputs(robot: Robot, args: argparse.Namespace, fig: Figures, outputs: Outputs) -> None:
     if args.export:
-        try:
-            write_sim_csv(fig.run, args.export)
-        except OSError as exc:
-            raise UsageError(f"--export {shown(args.export)}: {exc.strerror or exc}") from None
+        outputs.write("--export", sim_csv(fig.run))
     if args.record:
         try:  # lazily, as `antleg hexapod` serves: only a recording needs viser
-            from app.viewer.hexapod.simrecording import write_sim_recording
+            from app.viewer.hexapod.simrecording import record_sim
         except ImportError as exc:
             raise UsageError(f"--record is not available in this build ({exc})") from None
-        try:
-            write_sim_recording(args.record, robot, fig.run)
-        except OSError as exc:
-            raise UsageError(f"--record {shown(args.record)}: {exc.strerror or exc}") from None
+        outputs.write("--record", record_sim(robot, fig.run))
 
 
-def _log(robot: Robot, args: argparse.Namespace, run: Run) -> None:
+def _log(robot: Robot, args: argparse.Namespace, run: Run, outputs: Outputs) -> None:
     """The simulated walk as a flight log: each tick's commands and the simulated body, feet,
     contact forces, servo torques and saturation, stamped at their simulated time from now."""
     rate_hz = 1.0 / (run.samples[1].t - run.samples[0].t) if len(run.samples) > 1 else 50.0
-    recorder = open_log(args, hexapod_info(robot, rate_hz=rate_hz))
+    recorder = open_log(args, hexapod_info(robot, rate_hz=rate_hz), outputs=outputs)
     with logged_run(recorder) as end:
         assert recorder is not None
         start = recorder.now_ns()

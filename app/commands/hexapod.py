@@ -25,7 +25,15 @@ from collections.abc import Callable
 from typing import Any
 
 from app.commands import _hexboards, _hexsim
-from app.commands._flightlog import add_log_argument, hexapod_info, log_walk, logged_run, open_log
+from app.commands._files import Output, Outputs, add_force_argument, plan_outputs
+from app.commands._flightlog import (
+    add_log_argument,
+    hexapod_info,
+    log_output,
+    log_walk,
+    logged_run,
+    open_log,
+)
 from app.commands._output import dumps, tidy
 from app.commands._serving import add_server_arguments, serving_errors, warn_beyond_loopback, warn_no_token
 from app.commands._settings import output_file, parse_sets
@@ -40,7 +48,6 @@ from app.hexapod.robotfile import load_robot, with_leg_file
 from app.hexapod.settings import SETTINGS, Walk, apply_settings
 from app.hexapod.theta3 import POLICIES
 from app.hexapod.walker import Walker
-from app.textfile import shown
 
 USES_LEG = True  # --leg gives every leg that leg file instead of the robot file's
 
@@ -79,6 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _robot_option(parser, default=None)
     add_server_arguments(parser)
     add_log_argument(parser)
+    add_force_argument(parser)
     sub = parser.add_subparsers(dest="action", metavar="ACTION", parser_class=type(parser))
 
     check = sub.add_parser("check", help="walk each gait from standing and print its figures")
@@ -99,6 +107,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _rate_option(play, "ticks per second (default 50; 5..200 with --serial)")
     play.add_argument("--export", type=output_file, metavar="FILE.csv", help="write every tick as CSV")
     add_log_argument(play, default=_SUPPRESS)
+    add_force_argument(play, default=_SUPPRESS)
     _hexboards.add_arguments(play)
     _names_itself(play)
 
@@ -223,7 +232,23 @@ def _report_text(robot: Robot, r: GaitReport) -> str:
     return "\n".join(lines)
 
 
+def outputs_of(args: argparse.Namespace, *more: Output) -> Outputs:
+    """The files a hexapod action writes (`--log` and `more`), checked before anything runs;
+    the robot and leg files are its inputs."""
+    return plan_outputs(
+        [*more, log_output(args)],
+        inputs=[getattr(args, "robot", None), getattr(args, "leg", None)],
+        force=bool(getattr(args, "force", False)),
+    )
+
+
 def _play(robot: Robot, args: argparse.Namespace) -> int:
+    outputs = outputs_of(args, Output("--export", args.export, binary=False))
+    with outputs.people_on_stderr():
+        return _play_to(robot, args, outputs)
+
+
+def _play_to(robot: Robot, args: argparse.Namespace, outputs: Outputs) -> int:
     walk = _walk(robot, args, args.gait)
     duration = 2.0 * walk.gait.period_s if args.duration is None else args.duration
     _hexboards.check_rate(args)
@@ -242,13 +267,11 @@ def _play(robot: Robot, args: argparse.Namespace) -> int:
     except (PoseRefused, ValueError) as exc:
         raise UsageError(str(exc)) from None
     if args.export:
-        try:
-            write_csv(recording, args.export)
-        except OSError as exc:
-            raise UsageError(f"--export {shown(args.export)}: {exc.strerror or exc}") from None
-    recorder = open_log(args, hexapod_info(robot, rate_hz=args.rate))
+        outputs.write("--export", write_csv(recording))
+    recorder = open_log(args, hexapod_info(robot, rate_hz=args.rate), outputs=outputs)
     with logged_run(recorder) as end:
-        code = play_recording(robot, recording, args, recorder=recorder)
+        exported = outputs.name("--export") if args.export else None
+        code = play_recording(robot, recording, args, recorder=recorder, exported=exported)
         end.how = (
             "walked to the end" if not _hexboards.wants_boards(args) or args.arm else "connected, not armed"
         )
@@ -256,7 +279,12 @@ def _play(robot: Robot, args: argparse.Namespace) -> int:
 
 
 def play_recording(
-    robot: Robot, recording: Recording, args: argparse.Namespace, *, recorder: Recorder | None = None
+    robot: Robot,
+    recording: Recording,
+    args: argparse.Namespace,
+    *,
+    recorder: Recorder | None = None,
+    exported: str | None = None,
 ) -> int:
     """What `play` does with a checked, sampled walk: the summary (the hook for the boards:
     `app.hexapod.play.pulse_frames(robot, recording.ticks)` gives each tick's 24 pulses)."""
@@ -266,7 +294,7 @@ def play_recording(
     print(
         f"{robot.name}, {args.gait}: {len(recording.t)} ticks over "
         f"{recording.t[-1]:.2f} s, body moved {dist:.1f} mm, {swings} steps"
-        + (f"; wrote {args.export}" if args.export else "")
+        + (f"; wrote {exported}" if exported else "")
     )
     if _hexboards.wants_boards(args):
         return _hexboards.mirror(robot, recording, args, recorder=recorder)
@@ -328,7 +356,15 @@ def _serve(robot: Robot, args: argparse.Namespace) -> int:
         from app.viewer.hexapod import start
     except ImportError as exc:
         raise UsageError(f"the hexapod viewer is not available in this build ({exc})") from None
-    recorder = open_log(args, hexapod_info(robot, rate_hz=50.0))
+    outputs = outputs_of(args)
+    with outputs.people_on_stderr():
+        recorder = open_log(args, hexapod_info(robot, rate_hz=50.0), outputs=outputs)
+        return _serve_logged(robot, args, recorder, start)
+
+
+def _serve_logged(
+    robot: Robot, args: argparse.Namespace, recorder: Recorder | None, start: Callable[..., Any]
+) -> int:
     with logged_run(recorder) as end:
         with serving_errors(args):
             app = start(

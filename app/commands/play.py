@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from app import demos
-from app.commands._flightlog import add_log_argument, leg_info, logged_run, open_log
+from app.commands._files import Output, Outputs, add_force_argument, plan_outputs
+from app.commands._flightlog import add_log_argument, leg_info, log_output, logged_run, open_log
 from app.commands._settings import output_file, parse_sets
 from app.commands.errors import UsageError
 from app.demos.sampling import MAX_SAMPLES
@@ -50,7 +51,7 @@ from app.kinematics import Leg
 from app.model import resolve_urdf
 from app.player import Player
 from app.textfile import shown
-from app.viewer.recording import write_recording
+from app.viewer.recording import record
 
 USES_LEG = True
 MAX_RATE = 1000.0
@@ -113,6 +114,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--check", action="store_true", help="check (and export) only; do not play")
     add_log_argument(parser)
+    add_force_argument(parser)
 
 
 def _is_file(name: str) -> bool:
@@ -189,6 +191,9 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--rate with --serial must be within {MIN_RATE_HZ:g}..{MAX_RATE_HZ:g} Hz")
     elif args.arm:
         raise UsageError("--arm needs --serial PORT")
+    if args.check and args.log:
+        raise UsageError("--log records a run, and --check plays none")
+    outputs = _outputs(args)
     leg = Leg.from_file(args.leg) if args.leg else Leg()
     traj = _trajectory(args, leg)
     if not traj.duration_s * args.rate <= MAX_SAMPLES:  # a CSV's own times can span any length
@@ -202,25 +207,34 @@ def run(args: argparse.Namespace) -> int:
             f"{traj.name} leaves the workspace at {traj.first_problem} "
             f"({bad} of {len(traj)} samples unreachable); nothing was played"
         )
-    print(_summary(traj, leg))
-    if args.export:
-        try:
-            demos.write_csv(args.export, traj, leg)
-        except (OSError, ValueError) as exc:
-            why = getattr(exc, "strerror", None) or exc
-            raise UsageError(f"cannot write {shown(args.export)}: {why}") from None
-        print(f"wrote {shown(args.export)} ({len(traj)} rows)")
-    if args.record:
-        _record(args.record, leg, traj)
-    if args.check:
-        if args.log:
-            raise UsageError("--log records a run, and --check plays none")
-        return 0
-    recorder = open_log(args, leg_info(leg, rate_hz=args.rate))
-    with logged_run(recorder) as end:
-        code = _play(args, leg, traj, recorder)
-        end.how = _how(args)
-    return code
+    with outputs.people_on_stderr():
+        print(_summary(traj, leg))
+        if args.export:
+            outputs.write("--export", demos.to_csv(traj, leg))
+            print(f"wrote {outputs.name('--export')} ({len(traj)} rows)")
+        if args.record:
+            _record(outputs, leg, traj)
+        if args.check:
+            return 0
+        recorder = open_log(args, leg_info(leg, rate_hz=args.rate), outputs=outputs)
+        with logged_run(recorder) as end:
+            code = _play(args, leg, traj, recorder)
+            end.how = _how(args)
+        return code
+
+
+def _outputs(args: argparse.Namespace) -> Outputs:
+    """The files this run writes, checked before anything is computed (`app.commands._files`)."""
+    replayed = args.demo if args.demo not in demos.DEMOS else None
+    return plan_outputs(
+        [
+            Output("--export", args.export, binary=False),
+            Output("--record", args.record, binary=True, what="a .viser recording"),
+            log_output(args),
+        ],
+        inputs=[replayed, args.leg],
+        force=args.force,
+    )
 
 
 def _how(args: argparse.Namespace) -> str:
@@ -229,13 +243,14 @@ def _how(args: argparse.Namespace) -> str:
     return "played to the end" + (", holding the last pose" if args.serial else "")
 
 
-def _record(path: str, leg: Leg, traj: demos.Trajectory) -> None:
-    try:
-        out = write_recording(path, leg, resolve_urdf(leg.spec), traj)
-    except OSError as exc:
-        raise UsageError(f"cannot write {shown(path)}: {exc.strerror or exc}") from None
-    name = shown(str(out))
-    print(f"wrote {name} ({out.stat().st_size / 1024:.0f} KiB); view it with: antleg recording {name}")
+def _record(outputs: Outputs, leg: Leg, traj: demos.Trajectory) -> None:
+    data = record(leg, resolve_urdf(leg.spec), traj)
+    outputs.write("--record", data)
+    name = outputs.name("--record")
+    if outputs.to_stdout("--record"):
+        print(f"wrote a recording to {name} ({len(data) / 1024:.0f} KiB)")
+        return
+    print(f"wrote {name} ({len(data) / 1024:.0f} KiB); view it with: antleg recording {name}")
 
 
 def _play(args: argparse.Namespace, leg: Leg, traj: demos.Trajectory, recorder: Recorder | None) -> int:

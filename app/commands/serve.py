@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from app.commands._flightlog import add_log_argument, leg_info, logged_run, open_log
+from app.commands._files import add_force_argument, plan_outputs
+from app.commands._flightlog import add_log_argument, leg_info, log_output, logged_run, open_log
 from app.commands._serving import add_server_arguments, serving_errors, warn_beyond_loopback, warn_no_token
 from app.commands.errors import UsageError
 from app.flightlog.recorder import Recorder
@@ -44,16 +45,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="board protocol for --serial",
     )
     add_log_argument(parser)
+    add_force_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Build the app and serve until Ctrl-C."""
+    outputs = plan_outputs([log_output(args)], inputs=[args.leg], force=args.force)
     spec = load_leg(args.leg)
     leg = Leg(spec)
-    recorder = open_log(args, leg_info(leg, rate_hz=50.0), ticks_from_commands=True)
-    with logged_run(recorder) as end:
-        code = _serve(args, spec.name, leg, recorder)
-        end.how = "the server stopped"
+    with outputs.people_on_stderr():
+        recorder = open_log(args, leg_info(leg, rate_hz=50.0), outputs=outputs, ticks_from_commands=True)
+        with logged_run(recorder) as end:
+            code = _serve(args, spec.name, leg, recorder)
+            end.how = "the server stopped"
     return code
 
 

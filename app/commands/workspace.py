@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-from pathlib import Path
 
 from app import workspace as W
+from app.commands._files import STDOUT, Output, Outputs, add_force_argument, plan_outputs
 from app.commands._output import dumps, rounded
 from app.commands._settings import output_file
 from app.commands.errors import UsageError
@@ -52,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="write the theta3-free cloud as a PLY point cloud (metres), coloured by the theta3 reaching it",
     )
+    add_force_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,7 +64,22 @@ def run(args: argparse.Namespace) -> int:
         if not (math.isfinite(args.theta3_step) and low <= args.theta3_step <= 180):
             raise UsageError(f"--theta3-step must be within {low:g}..180 degrees, got {args.theta3_step}")
         theta3_step = math.radians(args.theta3_step)
-    export = None if args.export is None else _export_path(args.export)
+    if args.export is not None and args.export != STDOUT and not args.export.lower().endswith(".ply"):
+        raise UsageError(
+            f"--export must name a .ply file (or - for standard output), got {shown(args.export)}"
+        )
+    outputs = plan_outputs(
+        [Output("--export", args.export, binary=True, what="a PLY cloud")],
+        inputs=[args.leg],
+        force=args.force,
+        stdout_for="--json" if args.json else None,
+    )
+    with outputs.people_on_stderr():
+        return _run(args, theta3_step, outputs)
+
+
+def _run(args: argparse.Namespace, theta3_step: float | None, outputs: Outputs) -> int:
+    export = None if args.export is None else outputs.name("--export")
     leg = Leg.from_file(args.leg) if args.leg else Leg()
     readings = ("theta3", "channel3") if args.reading == "both" else (args.reading,)
     step = args.step * 1e-3
@@ -77,10 +92,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     main = results[readings[0]]
     if export is not None:
-        try:
-            W.export_ply(main, export)
-        except OSError as exc:
-            raise UsageError(f"cannot write {shown(args.export)}: {exc.strerror or exc}") from None
+        outputs.write("--export", W.ply_bytes(main))
 
     paper_ratio = W.PAPER_V_FREE_MM3 / W.PAPER_V_FIXED_MM3
     if args.json:
@@ -115,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
                 "change_free": rounded(conv.change_free, "ratio"),
                 "converged_1pct": conv.converged,
             },
-            "export": None if export is None else shown(export),
+            "export": export,
         }
         print(dumps(record))
         return 0
@@ -141,21 +153,6 @@ def run(args: argparse.Namespace) -> int:
     if export is not None:
         print(f"wrote {len(main.points_free)} points to {export} (metres, coloured by theta3)")
     return 0
-
-
-def _export_path(text: str) -> Path:
-    """The PLY file to write, checked before the computation starts."""
-    export = Path(text)
-    if export.suffix.lower() != ".ply":
-        raise UsageError(f"--export must name a .ply file, got {shown(text)}")
-    folder = export.parent if str(export.parent) else Path(".")
-    try:
-        writable = not export.is_dir() and folder.is_dir() and os.access(folder, os.W_OK)
-    except (OSError, ValueError) as exc:  # a name too long, an embedded NUL …
-        raise UsageError(f"cannot write {shown(text)}: {getattr(exc, 'strerror', None) or exc}") from None
-    if not writable:
-        raise UsageError(f"cannot write {shown(text)}: no writable folder {shown(folder)}")
-    return export
 
 
 def _num(x: float) -> str:

@@ -76,6 +76,7 @@ from app.workspace.display import (
     boundary_mesh,
     export_ply,
     legend,
+    ply_bytes,
     slice_at,
     theta3_colours,
 )
@@ -120,6 +121,7 @@ __all__ = [
     "default_theta3_step",
     "export_ply",
     "legend",
+    "ply_bytes",
     "point_values",
     "quantile_bar",
     "quantile_colours",

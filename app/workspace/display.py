@@ -135,18 +135,17 @@ def boundary_mesh(ws: Workspace, *, which: Literal["free", "fixed"] = "free") ->
     return trimesh.Trimesh(vertices=verts + lo * ws.step, faces=faces, vertex_normals=normals, process=False)
 
 
-def export_ply(
+def ply_bytes(
     ws: Workspace,
-    path: str | Path,
     *,
     which: Literal["free", "fixed"] = "free",
     limit: float | None = None,
     cmap: str = DEFAULT_CMAP,
-) -> Path:
-    """Write a cloud as a PLY point cloud (metres) with colours; returns the path.
+) -> bytes:
+    """A cloud as a PLY point cloud (metres) with colours.
 
     "free" is coloured by the θ3 that reaches each point, "fixed" likewise (θ3 = 0 in the
-    default reading). Raises `OSError` when the file cannot be written.
+    default reading).
     """
     import trimesh
 
@@ -156,7 +155,19 @@ def export_ply(
     points, theta3 = ws.points_free[sel], ws.theta3_free[sel]
     rgb = theta3_colours(theta3, limit=_colour_limit(ws.theta3_free, limit), cmap=cmap)
     rgba = np.concatenate([rgb, np.full((len(rgb), 1), 255, dtype=np.uint8)], axis=1)
-    cloud = trimesh.PointCloud(points, colors=rgba)
+    return trimesh.PointCloud(points, colors=rgba).export(file_type="ply")
+
+
+def export_ply(
+    ws: Workspace,
+    path: str | Path,
+    *,
+    which: Literal["free", "fixed"] = "free",
+    limit: float | None = None,
+    cmap: str = DEFAULT_CMAP,
+) -> Path:
+    """`ply_bytes` written to `path`; returns the path. Raises `OSError` when it cannot be written."""
+    data = ply_bytes(ws, which=which, limit=limit, cmap=cmap)
     out = Path(path)
-    write_file(out, cloud.export(file_type="ply"))
+    write_file(out, data)
     return out
