@@ -13,10 +13,13 @@ which applies one rule before anything is computed or written:
   (MCAP, PLY, .viser) only when standard output is not a terminal. While an output goes to
   standard output, what the command says for people goes to standard error.
 
-A planned file is written under a temporary name in its folder and renamed into place once it
-is complete, so a failure midway (a full disk, Ctrl-C) leaves the old file, or none, never half
-of one. Without `--force` the rename cannot replace a file that appeared meanwhile (a hard link
-is made, which fails if the name is taken).
+A file written at once (a CSV, a PLY, a recording) is written under a temporary name in its
+folder and renamed into place once it is complete, so a failure midway (a full disk, Ctrl-C)
+leaves the old file, or none, never half of one. Without `--force` the rename cannot replace a
+file that appeared meanwhile (a hard link is made, which fails if the name is taken). A flight
+log, written as the run goes so that a killed run leaves it readable at its name, is created
+new instead (`Outputs.create`): with `--force` the old file is removed first, never truncated
+(a hard link to it elsewhere keeps its contents).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import secrets
 import stat
 import sys
 from collections.abc import Iterable, Iterator, Mapping
-from typing import BinaryIO
+from typing import BinaryIO, TextIO
 
 from app.commands.errors import UsageError
 from app.textfile import shown
@@ -135,9 +138,12 @@ def plan_outputs(
                 )
             final = None
         else:
+            with contextlib.suppress(OSError, ValueError):  # (_check_file says what is wrong)
+                if (inode := _key(out.path)) in read:
+                    raise UsageError(
+                        f"{label}: is {shown(read[inode])}, which this command reads; name another file"
+                    )
             final, key = _check_file(out, label, force=force)
-        if key in read:
-            raise UsageError(f"{label}: is {shown(read[key])}, which this command reads; name another file")
         if key in seen:
             other = seen[key]
             same = "standard output" if final is None else "the same file"
@@ -161,16 +167,16 @@ def _check_file(out: Output, label: str, *, force: bool) -> tuple[str, tuple[obj
             kind, exists = None, False
         final = os.path.realpath(path)
     except (OSError, ValueError) as exc:  # a name too long, an embedded NUL, a loop of links …
-        raise UsageError(f"{label}: {getattr(exc, 'strerror', None) or exc}") from None
+        raise UsageError(f"{label}: cannot write: {getattr(exc, 'strerror', None) or exc}") from None
     if kind is not None:
-        raise UsageError(f"{label}: {kind}")
+        raise UsageError(f"{label}: cannot write: it {kind}")
     if exists and not force:
         raise UsageError(f"{label}: exists (add --force to replace it)")
     folder = os.path.dirname(final) or "."
     if not os.path.isdir(folder):
-        raise UsageError(f"{label}: no folder {shown(folder)}")
+        raise UsageError(f"{label}: cannot write: no folder {shown(folder)}")
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise UsageError(f"{label}: cannot write in {shown(folder)} (permission denied)")
+        raise UsageError(f"{label}: cannot write in {shown(folder)}: permission denied")
     return final, key
 
 
@@ -268,6 +274,7 @@ class Outputs:
         self._targets = dict(targets)
         self._force = force
         self._stdout: BinaryIO | None = None
+        self._text: TextIO | None = None
 
     def __contains__(self, option: str) -> bool:
         return option in self._targets
@@ -287,7 +294,8 @@ class Outputs:
         if not any(t.final is None for t in self._targets.values()):
             yield
             return
-        self._stdout = sys.stdout.buffer
+        self._stdout = getattr(sys.stdout, "buffer", None)
+        self._text = sys.stdout
         sys.stdout.flush()
         with contextlib.redirect_stdout(sys.stderr):
             yield
@@ -295,7 +303,10 @@ class Outputs:
     def stdout_stream(self) -> BinaryIO:
         """The binary standard output that data goes to (inside `people_on_stderr`); it counts
         the bytes written (`tell()`), a pipe or not."""
-        return _Counted(self._stdout if self._stdout is not None else sys.stdout.buffer)  # type: ignore[return-value]
+        stream = self._stdout if self._text is not None else getattr(sys.stdout, "buffer", None)
+        if stream is None:  # standard output replaced by a text stream (an embedding, a test)
+            raise UsageError("standard output takes text only here: name a file")
+        return _Counted(stream)  # type: ignore[return-value]
 
     def write(self, option: str, data: bytes | str) -> None:
         """Write `data` (str as UTF-8) whole to `option`'s output.
@@ -306,6 +317,11 @@ class Outputs:
         t = self._targets[option]
         raw = data.encode("utf-8") if isinstance(data, str) else data
         if t.final is None:
+            text = self._text if self._text is not None else sys.stdout
+            if isinstance(data, str) and getattr(text, "buffer", None) is None:
+                text.write(data)
+                text.flush()
+                return
             stream = self.stdout_stream()
             stream.write(raw)
             stream.flush()
@@ -320,10 +336,31 @@ class Outputs:
                 pending.discard()
                 raise
         except OSError as exc:
-            raise UsageError(f"{option} {self.name(option)}: {exc.strerror or exc}") from None
+            raise UsageError(f"{option} {self.name(option)}: cannot write: {exc.strerror or exc}") from None
 
     def pending(self, option: str) -> Pending:
-        """A temporary file for `option`'s output, for a writer that writes as it goes (a log)."""
+        """A temporary file for `option`'s output."""
         t = self._targets[option]
         assert t.final is not None, "standard output has no temporary file"
         return Pending(t.final, force=self._force)
+
+    def create(self, option: str) -> str:
+        """`option`'s file created new and empty, for a writer that writes as it goes (a log);
+        returns its path.
+
+        Raises:
+            UsageError: it cannot be created, or (without --force) a file appeared there meanwhile.
+        """
+        t = self._targets[option]
+        assert t.final is not None, "standard output is not created"
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+        try:
+            if self._force:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(t.final)  # (checked a regular file: not a folder, not a device)
+            os.close(os.open(t.final, flags, 0o666))
+        except FileExistsError:
+            raise UsageError(f"{option} {self.name(option)}: {_APPEARED}") from None
+        except OSError as exc:
+            raise UsageError(f"{option} {self.name(option)}: cannot write: {exc.strerror or exc}") from None
+        return t.final

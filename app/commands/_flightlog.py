@@ -6,9 +6,8 @@ disk) is reported in one line and, if the run itself went well, ends the command
 the run happened, its record did not.
 
 The log is one of the command's outputs (`app.commands._files`): checked with the others before
-the run, written under a temporary name beside it (`FILE.mcap.XXXXXXXX.partial`, readable up to
-its last complete chunk should the process be killed outright) and renamed into place when the
-run ends, however it ends. `--log -` writes the log to standard output (a pipe, not a terminal).
+the run and created new at its name (so that a run killed outright leaves it readable up to its
+last complete chunk). `--log -` writes the log to standard output (a pipe, not a terminal).
 """
 
 from __future__ import annotations
@@ -16,13 +15,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import os
 import sys
 from collections.abc import Iterator
 from typing import BinaryIO, TextIO
 
 import numpy as np
 
-from app.commands._files import Output, Outputs, Pending, plan_outputs
+from app.commands._files import Output, Outputs, plan_outputs
 from app.commands._settings import output_file
 from app.commands.errors import UsageError
 from app.flightlog.description import hexapod_urdf, with_mesh_uris
@@ -63,34 +63,6 @@ def log_output(args: argparse.Namespace) -> Output:
     return Output("--log", getattr(args, "log", None) or None, binary=True, what="an MCAP log")
 
 
-class _FileLog(Recorder):
-    """A recorder writing a temporary file that is renamed to the log's name when it is closed."""
-
-    def __init__(self, pending: Pending, name: str, robot: RobotInfo, **kwargs: object) -> None:
-        self._pending, self._name = pending, name
-        try:
-            super().__init__(pending.temp, robot, **kwargs)  # type: ignore[arg-type]
-        except LogError as exc:
-            pending.discard()
-            why = str(exc).removeprefix(f"--log {shown(pending.temp)}: ")
-            raise UsageError(f"--log {shown(name)}: {why}") from None
-        except BaseException:
-            pending.discard()
-            raise
-
-    def close(self, *, how: str) -> LogReport:
-        """Close the log, then put it in place (see `Recorder.close`)."""
-        report = super().close(how=how)
-        if self._pending.done:
-            return dataclasses.replace(report, path=self._name)
-        try:
-            self._pending.commit()
-        except OSError as exc:
-            why = f"not put in place ({exc.strerror or exc}); it is {shown(self._pending.temp)}"
-            return dataclasses.replace(report, path=self._name, error=report.error or why)
-        return dataclasses.replace(report, path=self._name)
-
-
 class _StdoutLog(Recorder):
     """A recorder writing standard output (`--log -`): its report names it and counts its bytes."""
 
@@ -127,11 +99,15 @@ def open_log(
         return _StdoutLog(
             outputs.stdout_stream(), robot, command=command, ticks_from_commands=ticks_from_commands
         )
+    path = outputs.create("--log")
     try:
-        pending = outputs.pending("--log")
-    except OSError as exc:
-        raise UsageError(f"--log {outputs.name('--log')}: {exc.strerror or exc}") from None
-    return _FileLog(pending, args.log, robot, command=command, ticks_from_commands=ticks_from_commands)
+        recorder = Recorder(path, robot, command=command, ticks_from_commands=ticks_from_commands)
+    except LogError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(path)  # created above, empty: nothing of the user's
+        raise UsageError(str(exc).replace(shown(path), shown(args.log), 1)) from None
+    recorder.path = args.log  # the name as given, in its report
+    return recorder
 
 
 def _description(leg: Leg) -> tuple[str, dict[str, str]]:

@@ -6,7 +6,9 @@
     antleg log run.mcap --topics                         # the topics and how many messages each
 
 A log that was cut short (a crash, a full disk) is read up to its last complete chunk, and the
-summary says so. A file that is not a flight log: one line, exit 2.
+summary says so. A file that is not a flight log: one line, exit 2. Text from the log (names,
+messages, topics) is printed with control characters escaped (`\x1b`, `\n`), so a log cannot
+clear the screen or set a window title.
 """
 
 from __future__ import annotations
@@ -45,9 +47,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.topics:
         counts = Counter(m.topic for m in log.messages)
-        width = max(map(len, counts), default=0)
+        width = max((len(shown(t)) for t in counts), default=0)
         for topic in log.topics:
-            print(f"{topic:<{width}}  {counts[topic]}")
+            print(f"{shown(topic):<{width}}  {counts[topic]}")
         return 0
     if args.csv is not None:
         try:
@@ -59,13 +61,13 @@ def run(args: argparse.Namespace) -> int:
                 f"{shown(args.csv)}: no such topic in {shown(args.file)} (topics: {known})"
             ) from None
         out = csv.writer(sys.stdout, lineterminator="\n")
-        out.writerow(header)
-        out.writerows(rows)
+        out.writerow([shown(cell) for cell in header])
+        out.writerows([shown(cell) for cell in row] for row in rows)
         return 0
     summary = summarise(log)
     if args.json:
         print(dumps(tidy(summary.to_dict())))
     else:
         for line in summary.lines():
-            print(line)
+            print(shown(line))  # a log's text may hold escape sequences: never sent to the terminal raw
     return 0

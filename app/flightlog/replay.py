@@ -43,6 +43,8 @@ def read_replay(path: str | os.PathLike[str], leg: Leg) -> Trajectory:
         )
     ticks = log.topic(Topics.TICK, "antleg_msgs/msg/Tick")
     if not ticks:
+        if "antleg_msgs/msg/Tick" in log.foreign_schemas:
+            raise LogError(f"{name}: its tick schema is not the one antleg writes: nothing to replay")
         cut = "" if log.complete else f" (the log is cut short: {log.cut_reason})"
         raise LogError(f"{name}: no ticks logged: nothing to replay{cut}")
     if len(ticks) > MAX_SAMPLES:
@@ -54,12 +56,15 @@ def read_replay(path: str | os.PathLike[str], leg: Leg) -> Trajectory:
         t = (m.log_time_ns - ticks[0].log_time_ns) / 1e9
         if times and not t > times[-1]:
             continue  # two ticks on one clock reading: the later one is kept by the next
-        q = m.message.inputs_deg
-        if len(q) != 4 or len(m.message.pulse_us) != 4 or not np.all(np.isfinite(q)):
-            raise LogError(f"{name}: tick {m.message.index} does not hold one leg's four finite inputs")
+        q, p = m.message.inputs_deg, m.message.pulse_us
+        # (The reader decodes a tick only under antleg's own schema: these are lists of floats.)
+        if len(q) != 4 or len(p) != 4 or not (np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+            raise LogError(
+                f"{name}: tick {m.message.index} does not hold one leg's four finite inputs and pulses"
+            )
         times.append(t)
         inputs.append(q)
-        pulses.append(m.message.pulse_us)
+        pulses.append(p)
     q_rad = np.radians(np.array(inputs, dtype=float))
     with np.errstate(all="ignore"):
         expected = leg.pulses_us(q_rad)

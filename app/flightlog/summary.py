@@ -67,6 +67,8 @@ class RunSummary:
     """Messages the recorder could not write (None: the log does not say, it was cut short)."""
     undecodable: int = 0
     """Messages in the file that could not be decoded (a damaged file)."""
+    foreign_schemas: tuple[str, ...] = ()
+    """Schemas named as antleg's whose contents are not (their messages are not read)."""
 
     def to_dict(self) -> dict[str, Any]:
         """For `--json`."""
@@ -76,7 +78,7 @@ class RunSummary:
         return out
 
     def lines(self) -> Iterator[str]:
-        """The summary for people."""
+        """The summary for people (text from the log as it is: `antleg log` escapes it when printing)."""
         state = "complete" if self.complete else f"CUT SHORT ({self.cut_reason})"
         yield f"{self.path}: {self.kind} {self.robot!r} by antleg {self.command}, {state}"
         yield f"  duration   {self.duration_s:.3f} s, {self.ticks} ticks, {self.messages} messages" + (
@@ -84,6 +86,8 @@ class RunSummary:
         )
         if self.undecodable:
             yield f"  DAMAGED    {self.undecodable} messages could not be decoded"
+        if self.foreign_schemas:
+            yield f"  FOREIGN    schemas not antleg's under its names: {', '.join(self.foreign_schemas)}"
         for b in self.boards:
             clamps = ", ".join(f"ch{c} {n}" for c, n in sorted(b.clamp_hits.items())) or "none"
             yield (
@@ -158,6 +162,7 @@ def summarise(log: LogFile) -> RunSummary:
         cut_reason=log.cut_reason,
         dropped=int(end["dropped"]) if end is not None and end.get("dropped", "").isdigit() else None,
         undecodable=log.undecodable,
+        foreign_schemas=log.foreign_schemas,
     )
 
 
