@@ -1038,7 +1038,7 @@ def test_sim_whose_state_turns_non_finite_is_one_line(tmp_path):
         LEG_TEXT.replace("slew_us_per_s = 4000.0", "slew_us_per_s = 4000.0\ntorque_nm = 100.0")
         + "\n[servo]\nstiffness_nm_per_deg = 1000.0\ntop_speed_deg_s = 100000.0\n"
     )
-    argv = ["hexapod", "sim", "--gait", "tripod", "--cycles", "0.1", "--dt", "0.002", "--leg", str(leg)]
+    argv = ["hexapod", "sim", "--gait", "tripod", "--cycles", "0.5", "--dt", "0.002", "--leg", str(leg)]
     code, _, err = run(argv)
     CASES["hexapod sim"] += 1
     assert_refused(code, err, "hexapod sim", argv)

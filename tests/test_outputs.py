@@ -31,7 +31,7 @@ COMMANDS = [
     (["play", "line-z", "--duration", "0.2"], "play", ("--export", "--record", "--log")),
     (["hexapod", "play", "--duration", "0.2"], "hexapod play", ("--export", "--log")),
     (
-        ["hexapod", "sim", "--gait", "tripod", "--cycles", "0.2"],
+        ["hexapod", "sim", "--gait", "tripod", "--cycles", "0.5"],
         "hexapod sim",
         ("--export", "--record", "--log"),
     ),
@@ -185,7 +185,7 @@ def test_dash_twice_and_beside_json_are_refused(tmp_path: Path) -> None:
         (["play", "line-z", "--export", "-", "--log", "-"], "play"),
         (["play", "line-z", "--check", "--export", "-", "--record", "-"], "play"),
         (["workspace", "--step", "4", "--json", "--export", "-"], "workspace"),
-        (["hexapod", "sim", "--gait", "tripod", "--cycles", "0.2", "--json", "--export", "-"], "hexapod sim"),
+        (["hexapod", "sim", "--gait", "tripod", "--cycles", "0.5", "--json", "--export", "-"], "hexapod sim"),
     ):
         code, out, err = run(argv)
         assert_refused(code, err, command, argv)

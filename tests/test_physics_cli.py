@@ -45,3 +45,28 @@ def test_body_mass_sweep_brackets_its_edge():
     # The edge it names: the lighter body walks, the heavier one does not.
     light = simulate(with_body_mass(robot, result.walks_at), GAITS["tripod"], cycles=2.0)
     assert light.walks
+
+
+def test_cycles_too_few_for_one_step_are_refused_with_the_minimum_stated():
+    """`--cycles 0` said "must be within 0..50, got 0.0"; `--cycles 1e-9` printed a travel of −252.9 %."""
+    for value, gait, least in (
+        ("0", "tripod", "0.5"),
+        ("1e-9", "tripod", "0.5"),
+        ("0.49", "tripod", "0.5"),
+        ("0.1", "wave", "0.167"),
+        ("-1", "ripple", "0.333"),
+        ("51", "tripod", "0.5"),
+    ):
+        code, out, err = _run(["hexapod", "sim", "--gait", gait, "--cycles", value])
+        assert code == 2 and out == "" and err.count("\n") == 1, (value, err)
+        assert f"at least {least} (where {gait}'s first step ends) and at most 50" in err, err
+
+
+def test_first_step_cycles_is_when_the_first_foot_is_down_again():
+    """At `first_step_cycles` the first leg to lift has touched down; a little before, it is in the air."""
+    for gait in GAITS.values():
+        for duty in (0.05, 0.3, gait.duty_factor, 0.95):
+            g = gait.with_params(duty_factor=duty)
+            t = g.first_step_cycles * g.period_s
+            first = min(range(6), key=lambda k: g.lift_phase[k])
+            assert g.contact(t)[first] and not g.contact(t - 0.01 * g.swing_s)[first], (g.name, duty)

@@ -40,7 +40,10 @@ SWEEPS = ("body-mass", "torque")
 def add_arguments(sim: argparse.ArgumentParser) -> None:
     """The options of `antleg hexapod sim` (besides --robot, --gait, --set, --policy)."""
     sim.add_argument(
-        "--cycles", type=float, default=3.0, help=f"gait cycles (default 3, at most {MAX_CYCLES:g})"
+        "--cycles",
+        type=float,
+        default=3.0,
+        help=f"gait cycles (default 3, at most {MAX_CYCLES:g}; at least the first step: 0.5 for the tripod)",
     )
     sim.add_argument("--dt", type=float, default=0.0005, metavar="S", help="physics step (default 0.0005 s)")
     sim.add_argument(

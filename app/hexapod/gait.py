@@ -94,6 +94,12 @@ class Gait:
         return (1.0 - self.duty_factor) * self.period_s
 
     @property
+    def first_step_cycles(self) -> float:
+        """The cycles until the first foot has lifted and touched down again: the shortest walk
+        that takes a step (0.5 for the tripod, 1/6 for the wave)."""
+        return min(self.lift_phase) + (1.0 - self.duty_factor)
+
+    @property
     def speed_mm_s(self) -> float:
         """The nominal forward speed: one stride per stance."""
         return self.stride_mm / self.stance_s

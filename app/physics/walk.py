@@ -205,11 +205,17 @@ def check_size(gait: Gait, cycles: float, *, dt_s: float = ModelOptions.timestep
     """The simulated seconds of `cycles` cycles of `gait`, checked against the caps.
 
     Raises:
-        ValueError: a non-finite, non-positive or too long walk, or one of more than
+        ValueError: a non-finite walk, one that ends before its first step
+            (`Gait.first_step_cycles`), a too long one, or one of more than
             `MAX_STEPS` physics steps at `dt_s` (one line).
     """
-    if not (math.isfinite(cycles) and 0.0 < cycles <= MAX_CYCLES):
-        raise ValueError(f"cycles must be a number within 0..{MAX_CYCLES:g}, got {cycles}")
+    least = gait.first_step_cycles
+    if not (math.isfinite(cycles) and least <= cycles <= MAX_CYCLES):
+        # (Fewer cycles than one step measure no walking: the travel is the body settling.)
+        raise ValueError(
+            f"cycles must be at least {least:.3g} (where {gait.name}'s first step ends) and at most "
+            f"{MAX_CYCLES:g}, got {cycles:g}"
+        )
     duration = cycles * gait.period_s
     if duration > MAX_SIM_S:
         raise ValueError(f"{cycles:g} cycles of {gait.name} last {duration:g} s, more than {MAX_SIM_S:g} s")
