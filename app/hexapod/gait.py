@@ -127,7 +127,7 @@ class Gait:
         return contact, np.where(contact, 1.0, u / swing)
 
 
-def bezier_swing(start: npt.ArrayLike, end: npt.ArrayLike, height: float, s: npt.ArrayLike) -> Array:
+def bezier_swing(start: npt.ArrayLike, end: npt.ArrayLike, height: npt.ArrayLike, s: npt.ArrayLike) -> Array:
     """Points (…, 3) of the cubic Bézier swing from `start` to `end` (…, 3) at progress s (…,).
 
     Control points: start, start raised, end raised, end; raised by 4/3·height so the curve's
@@ -141,7 +141,8 @@ def bezier_swing(start: npt.ArrayLike, end: npt.ArrayLike, height: float, s: npt
     p0 = np.asarray(start, dtype=float)
     p3 = np.asarray(end, dtype=float)
     s = np.asarray(s, dtype=float)[..., None]
-    lift = np.array([0.0, 0.0, 4.0 / 3.0 * height])
+    h = np.asarray(height, dtype=float)  # one height, or one per swing (broadcast like the points)
+    lift = np.stack([np.zeros_like(h), np.zeros_like(h), 4.0 / 3.0 * h], axis=-1)
     p1, p2 = p0 + lift, p3 + lift
     a = 1.0 - s
     return a**3 * p0 + 3.0 * a * a * s * p1 + 3.0 * a * s * s * p2 + s**3 * p3

@@ -45,11 +45,17 @@ __all__ = ["GAITS", "Tick", "Velocity", "Walker", "plan_motion"]
 
 Array = npt.NDArray[np.float64]
 
+STILL_M_S = 5e-4
+STILL_RAD_S = math.radians(0.05)
+"""Slow enough to be at rest (the velocity eases toward zero and nearly never reaches it): a
+stopping leg that lifts slower than this steps to its standing point and stays there."""
 SCALE_MARGIN = 0.9
 """A scaled-down stride is this fraction of the longest one every leg reaches."""
 _CHECK_SAMPLES = 9
 """Points per swing and per stance when a step is checked."""
 _CHECK_THETA3 = np.radians(np.linspace(-90.0, 90.0, 37))
+_MAX_SWING_TICKS = 400
+"""Most ticks of one swing checked point by point (a slow gait at a high rate: uniform samples beyond)."""
 """θ3 grid of the reach check for policies that choose θ3 (some θ3 must reach)."""
 
 
@@ -176,6 +182,12 @@ class Walker:
         self.feet = robot.standing_feet_world.copy()
         self.contact = np.ones(6, dtype=bool)
         self._lift = np.zeros((6, 3))  # lift-off points in the walking frame
+        self._touchdown = np.zeros((6, 3))  # where each swing sets its foot down, in the walking frame
+        self._height = np.full(6, gait.step_height_mm * 1e-3)  # each swing's step height (m)
+        self.stopping = False
+        """A `stop` is under way (or done: `standing`)."""
+        self._settled = np.zeros(6, dtype=bool)  # stopping: legs down after their step at rest
+        self._lifted_still = np.zeros(6, dtype=bool)  # swings that lifted with the body at rest
         self.theta3 = np.zeros(6)
         self.scale = 1.0
         self.notice = ""
@@ -188,9 +200,24 @@ class Walker:
 
     # ------------------------------------------------------------------ commands
     def command(self, velocity: Velocity) -> None:
-        """Set the commanded velocity; it is checked for every leg and scaled down if too long."""
+        """Set the commanded velocity; it is checked for every leg and scaled down if too long.
+        (It ends a `stop` under way.)"""
         self.target = velocity
         self.scale, self.notice = self._feasible_scale(velocity)
+        self.stopping = False
+        self._settled[:] = False
+
+    def stop(self) -> None:
+        """Slow to a halt, then let each leg take one step to its standing point and stay down:
+        `standing` turns True once every foot is down at rest. The steps under way finish where
+        they were planned; every step after is checked as any other."""
+        self.command(Velocity())
+        self.stopping = True
+
+    @property
+    def standing(self) -> bool:
+        """A `stop` is complete: the body at rest and every foot down on its standing point."""
+        return self.stopping and bool(self._settled.all() and self.contact.all())
 
     def set_gait(self, gait: Gait) -> None:
         """Change the gait table (the phases follow from the current time)."""
@@ -218,20 +245,34 @@ class Walker:
         self.frame = _advance(self.frame, self.velocity, dt)
         self.t += dt
         contact, progress = self.gait.state(self.t)
+        if self.stopping:
+            # A leg that has stepped at rest stays down: the stop ends with every foot standing.
+            hold = self._settled & self.contact
+            contact, progress = contact | hold, np.where(hold, 1.0, progress)
         lifting = self.contact & ~contact
         if lifting.any():
             self._lift[lifting] = self._in_frame(self.feet[lifting])
             self._check_step(np.flatnonzero(lifting))
-        target = self._touchdown_targets(remaining=(1.0 - progress) * self.gait.swing_s)
+            # Each swing goes to the point planned at its lift-off (the one its check saw): a
+            # command that changes mid-swing (a stop) moves the steps still to come, never a
+            # foot in the air onto a path nobody checked.
+            planned = self._touchdown_targets(remaining=(1.0 - progress) * self.gait.swing_s)
+            self._touchdown[lifting] = planned[lifting]
+            self._check_swing(np.flatnonzero(lifting), progress=progress, dt=dt)
+        target = self._touchdown
         swing = ~contact
         landing = contact & ~self.contact
         if swing.any():
-            path = bezier_swing(
-                self._lift[swing], target[swing], self.gait.step_height_mm * 1e-3, progress[swing]
-            )
+            path = bezier_swing(self._lift[swing], target[swing], self._height[swing], progress[swing])
             self.feet[swing] = self._to_world(path)
         if landing.any():
             self.feet[landing] = self._to_world(target[landing])
+        if self.stopping:
+            v = self.velocity
+            still = math.hypot(v.vx, v.vy) < STILL_M_S and abs(v.yaw_rate) < STILL_RAD_S
+            self._lifted_still |= lifting & still
+            self._settled |= landing & self._lifted_still
+            self._lifted_still &= ~landing
         self.contact = contact
         pose = self.body_pose()
         sol = solve_pose(self.robot, pose, self.feet, policy=self.policy, theta3=self.theta3, contact=contact)
@@ -239,7 +280,9 @@ class Walker:
             self.fault = f"stopped at t = {self.t:.3f} s: {sol.refusal()}"
             self.velocity = Velocity()
             if self._last is not None:
-                self._last = dataclasses.replace(self._last, fault=self.fault)
+                # The body stays where the last good tick put it, now at rest: what the tick
+                # says of its speed follows (a panel showing it must not read the old speed).
+                self._last = dataclasses.replace(self._last, fault=self.fault, velocity=self.velocity)
                 return self._last
         else:
             self.theta3 = sol.theta3
@@ -372,7 +415,11 @@ class Walker:
 
     def _unreachable(self, velocity: Velocity, legs: npt.NDArray[np.intp], start: Array | None) -> str:
         """'' when every sampled point of a step of `legs` is reachable; else the first failure."""
-        pts = self._step_points(velocity, legs, start)  # walking frame, body at the offset
+        return self._first_unreachable(self._step_points(velocity, legs, start), legs)
+
+    def _first_unreachable(self, pts: Array, legs: npt.NDArray[np.intp]) -> str:
+        """'' when every point of `pts` (n, m, 3) (walking frame; for each of `legs` its swing's
+        `_CHECK_SAMPLES` points, then its stance's if any) is reachable; else the first failure."""
         n, m, _ = pts.shape
         body = self.offset.to_body(pts.reshape(-1, 3)).reshape(n, m, 3)
         for leg, idx in self.robot.groups:
@@ -421,6 +468,45 @@ class Walker:
             return lo, f"stride scaled to {lo:.0%} ({stride:.1f} -> {stride * lo:.1f} mm): {why}"
         turn = abs(math.degrees(velocity.yaw_rate))
         return lo, f"turn rate scaled to {lo:.0%} ({turn:.1f} -> {turn * lo:.1f} deg/s): {why}"
+
+    def _check_swing(self, legs: npt.NDArray[np.intp], *, progress: Array, dt: float) -> None:
+        """Check the swings the lifting legs will really take, from their lift-off to the point
+        planned for them (while the body changes speed, a stop, that is not the steady step
+        `_check_step` saw), at the very points the coming ticks of `dt` put the feet on. A
+        swing that would leave the workspace is lowered, by bisection, to the highest step that
+        stays inside (down to a shuffle along the ground); `notice` says so."""
+        full = self.gait.step_height_mm * 1e-3
+        self._height[legs] = full
+        ticks = int(min(_MAX_SWING_TICKS, math.ceil(self.gait.swing_s / dt))) if dt > 0 else 0
+        s = np.concatenate(
+            [
+                np.broadcast_to(np.linspace(0.0, 1.0, _CHECK_SAMPLES), (len(legs), _CHECK_SAMPLES)),
+                np.minimum(progress[legs, None] + np.arange(ticks)[None, :] * dt / self.gait.swing_s, 1.0),
+            ],
+            axis=1,
+        )
+        start, end = self._lift[legs][:, None], self._touchdown[legs][:, None]
+
+        def bad(height: Array) -> npt.NDArray[np.bool_]:
+            pts = bezier_swing(start, end, height[:, None], s)
+            return np.array(
+                [bool(self._first_unreachable(pts[i : i + 1], legs[i : i + 1])) for i in range(len(legs))]
+            )
+
+        failing = bad(np.full(len(legs), full))
+        if not failing.any():
+            return
+        lo, hi = np.zeros(len(legs)), np.full(len(legs), full)
+        for _ in range(8):
+            mid = 0.5 * (lo + hi)
+            worse = bad(mid)
+            hi, lo = np.where(worse, mid, hi), np.where(worse, lo, mid)
+        self._height[legs] = np.where(failing, lo, full)
+        k = int(legs[np.argmax(failing)])
+        self.notice = (
+            f"step of leg {k + 1} ({self.robot.names[k]}) lowered to {self._height[k] * 1e3:.1f} mm: "
+            "its full height would leave the workspace"
+        )
 
     def _check_step(self, legs: npt.NDArray[np.intp]) -> None:
         """Check the step the lifting legs are about to take; scale the velocity if it fails."""
