@@ -8,6 +8,7 @@ sent by the page moves the body.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 
@@ -166,4 +167,46 @@ def test_keys_drive_the_robot_and_the_panel_lists_them(page, app):
     page.keyboard.press(" ")
     _wait_until(lambda: app.controller.frame.command.vx == 0.0, what="space to zero the command")
     _wait_until(lambda: not app.controller.frame.walking, timeout=60, what="space to stop the walk")
+    app.controller.reset_pose()
+
+
+def test_a_refused_pose_is_said_beside_its_field_and_a_stop_reads_the_walker(page, app):
+    """A pose typed out of reach: the note under the pose fields names the legs (the red ones)
+    and why; then a stop from a fast turn ends standing with the speed readout at zero."""
+    app.controller.reset_pose()
+    z = page.locator(f'[id="{page.locator("label", has_text="z (mm)").first.get_attribute("for")}"]')
+    # (The panel reflows at every frame, so playwright never finds the box "stable": typed
+    # into where it is, as a person would.)
+    z.wait_for(state="attached", timeout=60_000)
+    z.evaluate("e => e.scrollIntoView({block: 'center'})", timeout=90_000)
+    z.fill("30", force=True, timeout=60_000)
+    z.press("Enter", timeout=60_000)
+    note = page.locator(".antleg-pose-refused")
+    note.wait_for(timeout=20_000)
+    text = note.inner_text()
+    bad = [k + 1 for k, ok in enumerate(app.controller.frame.reachable) if not ok]
+    assert bad and "cannot reach it" in text
+    assert (f"leg {bad[0]} " in text) if len(bad) == 1 else ("legs" in text or "all six legs" in text)
+    # Beside the field typed in: under the pose boxes, above Reset pose, in the same column.
+    yaw = page.locator(f'[id="{page.locator("label", has_text="yaw (°)").first.get_attribute("for")}"]')
+    reset = page.get_by_role("button", name="Reset pose", exact=True)
+    zb, yb, nb, rb = (e.bounding_box() for e in (z, yaw, note, reset))
+    assert zb["y"] < yb["y"] < nb["y"] < rb["y"], (zb, yb, nb, rb)
+    assert nb["x"] < zb["x"] + zb["width"] and nb["y"] - (yb["y"] + yb["height"]) < 80
+    app.controller.reset_pose()
+    note.wait_for(state="hidden", timeout=20_000)
+
+    app.controller.set_velocity(0.045, 0.0, math.radians(5.0))
+    app.controller.start()
+    readout = page.get_by_text("now:").first
+    _wait_until(lambda: float(readout.inner_text().split()[1]) > 30.0, what="the walk up to speed")
+    stop = page.get_by_role("button", name="Stop", exact=True)
+    stop.wait_for(timeout=60_000)
+    stop.evaluate("e => e.click()", timeout=90_000)  # (a DOM click: the reflowing panel is never "stable")
+    _wait_until(lambda: not app.controller.frame.walking, timeout=60, what="the stop")
+    _wait_until(lambda: "standing" in _status(page), what="standing shown")
+    _wait_until(lambda: readout.inner_text().startswith("now: 0.0 mm/s"), what="the readout at rest")
+    assert app.controller.frame.refusal == ""
+    assert all(app.controller.frame.tick.contact)
+    app.controller.halt()
     app.controller.reset_pose()

@@ -14,13 +14,14 @@ import threading
 import time
 
 import numpy as np
+import numpy.typing as npt
 import viser
 import viser.uplot
 
 from app.viewer.hexapod.controller import GAITS, VELOCITY_LIMITS, HexapodController, HexFrame
 from app.viewer.hexapod.scene import MARGIN_COLOURS, hex_colour, margin_colour
 
-__all__ = ["KEYS", "GaitPanel", "PlotPanel", "PosePanel", "StatusPanel", "worst_leg"]
+__all__ = ["KEYS", "GaitPanel", "PlotPanel", "PosePanel", "StatusPanel", "pose_refusal_html", "worst_leg"]
 
 PLOT_SECONDS = 10.0
 VX_STEP_M_S = 0.005
@@ -165,8 +166,12 @@ class PosePanel:
 
     def __init__(self, server: viser.ViserServer, controller: HexapodController) -> None:
         gui = server.gui
+        self._names = controller.robot.names
         with gui.add_folder("Body pose"):
             self.boxes = [gui.add_number(label, 0.0, step=0.5) for label in self.AXES]
+            # Right under the fields: a refused pose says why where it was typed, not only in
+            # the status line at the top of the panel.
+            self.refused = gui.add_html("")
             self.reset = gui.add_button("Reset pose", hint="back to the standing pose")
             self.ranges = gui.add_markdown(controller.ranges_markdown())
 
@@ -182,6 +187,38 @@ class PosePanel:
         """Push a frame to the widgets."""
         for box, value in zip(self.boxes, frame.offset_mm_deg, strict=True):
             _set(box, round(value, 2))
+        text = pose_refusal_html(frame.refusal, frame.reachable, self._names)
+        if text != self.refused.content:
+            self.refused.content = text
+
+
+def pose_refusal_html(refusal: str, reachable: npt.ArrayLike, names: tuple[str, ...]) -> str:
+    """The Body pose folder's note on a refused pose: the legs that cannot reach it (the legs
+    drawn red) and why the first cannot; '' when no pose is refused.
+
+    Example:
+        >>> names = ("front right", "middle right", "rear right", "rear left", "middle left", "front left")
+        >>> why = "body pose refused: leg 2 (middle right): channel 1 beyond its stroke"
+        >>> pose_refusal_html(why, [1, 0, 1, 1, 1, 1], names).split(">")[1].removesuffix("</div")
+        'refused: leg 2 (middle right) cannot reach it: channel 1 beyond its stroke'
+        >>> pose_refusal_html(why, [1, 0, 1, 0, 1, 1], names).split(">")[1].removesuffix("</div")
+        'refused: legs 2 and 4 cannot reach it; leg 2 (middle right): channel 1 beyond its stroke'
+    """
+    prefix = "body pose refused: "
+    if not refusal.startswith(prefix):
+        return ""
+    why = refusal.removeprefix(prefix)
+    bad = [k for k, ok in enumerate(np.asarray(reachable, dtype=bool)) if not ok]
+    if len(bad) == 1:
+        head = f"leg {bad[0] + 1} ({names[bad[0]]})"
+        text = f"refused: {head} cannot reach it: {why.removeprefix(head + ': ')}"
+    elif bad:
+        numbers = [str(k + 1) for k in bad]
+        which = "all six legs" if len(bad) == 6 else f"legs {', '.join(numbers[:-1])} and {numbers[-1]}"
+        text = f"refused: {which} cannot reach it; {why}"
+    else:
+        text = f"refused: {why}"
+    return f'<div class="antleg-pose-refused" style="color:#c62828;font-weight:600">{html.escape(text)}</div>'
 
 
 class StatusPanel:

@@ -8,8 +8,10 @@ Features:
 - every servo as a dot on its leg's servo stack, tinted amber while it gives its full torque
 - a plot of the static margin (the commanded centre of mass) beside the dynamic one (the centre
   of pressure of the contact forces against the loaded feet's polygon)
-- a status line: simulated time, speed against real time, the loop gap, servos at their limit;
-  a fall is named there ("FELL at 1.2 s: belly on the ground")
+- a status line: simulated time, the simulated seconds it achieves per wall-clock second (a
+  loaded machine runs the physics slower than real time: the status says so, beside what the
+  physics alone could do), the loop gap, servos at their limit; a fall is named there ("FELL
+  at 1.2 s: belly on the ground")
 - a restart button that assembles the robot again where the walker stands
 
 `app.viewer.hexapod.simrecording` draws a simulated walk the same way into a `.viser` file.
@@ -18,6 +20,7 @@ Features:
 from __future__ import annotations
 
 import collections
+import collections.abc
 import threading
 import time
 from collections.abc import Callable
@@ -37,7 +40,15 @@ from app.viewer.hexapod.controller import HexapodController, HexFrame
 from app.viewer.hexapod.scene import MARGIN_COLOURS, HexapodScene, ScenePose, hex_colour
 from app.viewer.scene import MM
 
-__all__ = ["FORCE_MM_PER_N", "PhysicsDrawing", "PhysicsView", "ghost_segments", "scene_pose_of"]
+__all__ = [
+    "FORCE_MM_PER_N",
+    "PhysicsDrawing",
+    "PhysicsView",
+    "ghost_segments",
+    "scene_pose_of",
+    "simulated_per_wall_s",
+    "status_text",
+]
 
 Array = npt.NDArray[np.float64]
 
@@ -50,6 +61,41 @@ FORCE = (30, 110, 220)
 PLOT_SECONDS = 10.0
 STATUS_EVERY = 5
 """Ticks between status-line updates (10 Hz at the 50 Hz clock)."""
+RATE_WINDOW_S = 3.0
+"""Wall-clock seconds over which the achieved simulated time per second is measured."""
+
+
+def simulated_per_wall_s(samples: collections.abc.Sequence[tuple[float, float]]) -> float | None:
+    """Simulated seconds per wall-clock second over `samples` of (wall s, simulated s); None
+    until they span any wall time.
+
+    Example:
+        >>> simulated_per_wall_s([(10.0, 0.0), (11.0, 0.27), (12.0, 0.54)])
+        0.27
+    """
+    if len(samples) < 2 or samples[-1][0] <= samples[0][0]:
+        return None
+    (w0, s0), (w1, s1) = samples[0], samples[-1]
+    return round((s1 - s0) / (w1 - w0), 12)
+
+
+def status_text(*, t_s: float, achieved: float | None, capacity: float, gap_m: float, saturated: int) -> str:
+    """The Physics status line: simulated time, the simulated seconds per wall second achieved,
+    what the physics alone could do, the loop gap and the servos at their limit.
+
+    Example:
+        >>> status_text(t_s=3.21, achieved=0.54, capacity=1.9, gap_m=2e-6, saturated=0).split(" · ")[:2]
+        ['t = 3.2 s', '0.54 s simulated per wall second (slower than real time; the physics alone: 1.9×)']
+    """
+    if achieved is None:
+        pace = "measuring its pace"
+    else:
+        lag = "real time" if achieved >= 0.98 else "slower than real time"
+        pace = f"{achieved:.2f} s simulated per wall second ({lag}; the physics alone: {capacity:.1f}×)"
+    return (
+        f"t = {t_s:.1f} s · {pace} · loop gap {gap_m * 1e6:.1f} µm · "
+        f"{saturated} of 24 servos at their torque limit"
+    )
 
 
 def servo_points_leg(robot: Robot) -> Array:
@@ -193,6 +239,8 @@ class PhysicsView:
         self._history: collections.deque[tuple[float, float, float]] = collections.deque(maxlen=2000)
         self._ticks = 0
         self._busy_s = 0.0
+        self._pace: collections.deque[tuple[float, float]] = collections.deque()
+        """(wall s, simulated s) at each status update over the last `RATE_WINDOW_S`."""
         gui = server.gui
         with gui.add_folder("Physics"):
             self.switch = gui.add_checkbox(
@@ -245,6 +293,8 @@ class PhysicsView:
                 self.fell, self.error = "", ""
                 self._history.clear()
                 self._ticks, self._busy_s = 0, 0.0
+                self._pace.clear()
+                self._pace.append((time.monotonic(), self.sim.time))
                 self.drawing.visible = True
                 self.restart.disabled = False
                 self.clock.start()
@@ -297,11 +347,19 @@ class PhysicsView:
         self.step()
 
     def _show_status(self, sim: Simulator) -> None:
-        speed = (self._ticks / self.rate_hz) / self._busy_s if self._busy_s > 0 else float("inf")
-        saturated = int(sim.saturated().sum())
-        text = (
-            f"t = {sim.time:.1f} s · physics {speed:.1f}× real time · loop gap "
-            f"{sim.max_gap * 1e6:.1f} µm · {saturated} of 24 servos at their torque limit"
+        # What the physics alone could do (its own CPU time) is not what the view achieves: the
+        # clock, the drawing and a loaded machine come on top. The status says both.
+        capacity = (self._ticks / self.rate_hz) / self._busy_s if self._busy_s > 0 else float("inf")
+        now = time.monotonic()
+        self._pace.append((now, sim.time))
+        while len(self._pace) > 2 and now - self._pace[1][0] >= RATE_WINDOW_S:
+            self._pace.popleft()
+        text = status_text(
+            t_s=sim.time,
+            achieved=simulated_per_wall_s(self._pace),
+            capacity=capacity,
+            gap_m=sim.max_gap,
+            saturated=int(sim.saturated().sum()),
         )
         self.status.content = _status_html(
             f"{self.fell} · {text}" if self.fell else text, alarm=bool(self.fell)
