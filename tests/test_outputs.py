@@ -263,3 +263,10 @@ def test_a_file_that_appears_while_written_is_not_replaced(tmp_path: Path) -> No
         outputs.create("--log")
     assert path.read_bytes() == OLD and log.read_bytes() == OLD
     assert sorted(p.name for p in tmp_path.iterdir()) == ["late.csv", "late.mcap"]
+
+
+def test_urdf_out_dash_is_refused(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(["urdf", "--out", "-"])
+    assert_refused(code, err, "urdf", "-")
+    assert not any(tmp_path.iterdir())

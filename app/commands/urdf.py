@@ -31,6 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Generate the model of `--leg` (default: the built-in leg) into `--out`."""
     out: Path = args.out
+    if str(out) == "-":  # `-` is standard output everywhere, never a file or folder named `-`
+        raise UsageError("--out -: a model is a folder of files, not one stream; name a folder")
     try:
         if out.exists() and not out.is_dir():
             raise UsageError(f"--out {shown(out)}: exists and is not a folder")
