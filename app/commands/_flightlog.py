@@ -4,18 +4,25 @@
 a crash) the log is closed with how it ended. A log that could not be written whole (a full
 disk) is reported in one line and, if the run itself went well, ends the command with exit 2:
 the run happened, its record did not.
+
+The log is one of the command's outputs (`app.commands._files`): checked with the others before
+the run and created new at its name (so that a run killed outright leaves it readable up to its
+last complete chunk). `--log -` writes the log to standard output (a pipe, not a terminal).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
+import os
 import sys
 from collections.abc import Iterator
-from typing import TextIO
+from typing import BinaryIO, TextIO
 
 import numpy as np
 
+from app.commands._files import Output, Outputs, plan_outputs
 from app.commands._foxglove import open_live
 from app.commands._settings import output_file
 from app.commands.errors import UsageError
@@ -27,8 +34,18 @@ from app.hexapod.play import Recording
 from app.hexapod.robot import Robot
 from app.kinematics import Leg
 from app.model import resolve_urdf
+from app.textfile import shown
 
-__all__ = ["RunEnd", "add_log_argument", "hexapod_info", "leg_info", "log_walk", "logged_run", "open_log"]
+__all__ = [
+    "RunEnd",
+    "add_log_argument",
+    "hexapod_info",
+    "leg_info",
+    "log_output",
+    "log_walk",
+    "logged_run",
+    "open_log",
+]
 
 
 def add_log_argument(parser: argparse.ArgumentParser, *, default: object = None) -> None:
@@ -43,25 +60,67 @@ def add_log_argument(parser: argparse.ArgumentParser, *, default: object = None)
     )
 
 
+def log_output(args: argparse.Namespace) -> Output:
+    """`--log` as one of the command's outputs (`app.commands._files.plan_outputs`)."""
+    return Output("--log", getattr(args, "log", None) or None, binary=True, what="an MCAP log")
+
+
+class _StdoutLog(Recorder):
+    """A recorder writing standard output (`--log -`): its report names it and counts its bytes."""
+
+    def __init__(self, stream: BinaryIO, robot: RobotInfo, **kwargs: object) -> None:
+        self._counted = stream
+        try:
+            super().__init__(stream, robot, **kwargs)  # type: ignore[arg-type]
+        except LogError as exc:
+            raise UsageError(str(exc).replace("<stream>", "-", 1)) from None
+
+    def close(self, *, how: str) -> LogReport:
+        """Close the log (see `Recorder.close`)."""
+        report = super().close(how=how)
+        return dataclasses.replace(report, path="standard output", bytes=self._counted.tell())
+
+
 def open_log(
-    args: argparse.Namespace, robot: RobotInfo, *, ticks_from_commands: bool = False
+    args: argparse.Namespace,
+    robot: RobotInfo,
+    *,
+    outputs: Outputs | None = None,
+    ticks_from_commands: bool = False,
 ) -> Recorder | None:
     """The recorder `--log` and `--foxglove` ask for (None without either; with `--foxglove` alone, a
-    recorder with no file); UsageError in one line if the log cannot be written or the stream served."""
-    path = getattr(args, "log", None)
+    recorder with no file); UsageError in one line if the log cannot be written or the stream served.
+
+    `outputs`: the command's checked outputs, `--log` among them (None: the log is the only one).
+    """
+    has_log = bool(getattr(args, "log", None))
+    if has_log and outputs is None:  # the file is checked before a stream is opened
+        outputs = plan_outputs([log_output(args)], force=bool(getattr(args, "force", False)))
     live = open_live(args, robot)
-    if not path and live is None:
+    if not has_log and live is None:
         return None
     command = getattr(args, "_prog", "antleg").removeprefix("antleg ")
     sinks = () if live is None else (live,)
+    kwargs = {"command": command, "ticks_from_commands": ticks_from_commands, "sinks": sinks}
     try:
-        return Recorder(
-            path or None, robot, command=command, ticks_from_commands=ticks_from_commands, sinks=sinks
-        )
-    except LogError as exc:
+        if not has_log:
+            return Recorder(None, robot, **kwargs)
+        assert outputs is not None
+        if outputs.to_stdout("--log"):
+            return _StdoutLog(outputs.stdout_stream(), robot, **kwargs)
+        path = outputs.create("--log")
+        try:
+            recorder = Recorder(path, robot, **kwargs)
+        except LogError as exc:
+            with contextlib.suppress(OSError):
+                os.unlink(path)  # created above, empty: nothing of the user's
+            raise UsageError(str(exc).replace(shown(path), shown(args.log), 1)) from None
+    except BaseException:
         if live is not None:
             live.close()
-        raise UsageError(str(exc)) from None
+        raise
+    recorder.path = args.log  # the name as given, in its report
+    return recorder
 
 
 def _description(leg: Leg) -> tuple[str, dict[str, str]]:

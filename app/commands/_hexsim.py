@@ -20,15 +20,17 @@ import math
 from collections.abc import Callable
 from typing import TypeVar
 
-from app.commands._flightlog import RunEnd, add_log_argument, hexapod_info, logged_run, open_log
+from app.commands._files import Output, Outputs, add_force_argument, plan_outputs
+from app.commands._flightlog import RunEnd, add_log_argument, hexapod_info, log_output, logged_run, open_log
 from app.commands._foxglove import records_run
 from app.commands._output import dumps, tidy
+from app.commands._settings import output_file
 from app.commands.errors import UsageError
 from app.flightlog.messages import quaternion_xyzw
 from app.flightlog.recorder import Recorder
 from app.hexapod.robot import Robot
 from app.hexapod.settings import Walk
-from app.physics.export import write_sim_csv
+from app.physics.export import sim_csv
 from app.physics.mjcf import TORQUE_SCALE_RANGE, ModelOptions
 from app.physics.sim import SimulationDiverged
 from app.physics.sweep import SWEEP_STEPS, SweepResult, body_mass_limit, torque_limit, with_body_mass
@@ -43,7 +45,6 @@ from app.physics.walk import (
     figures,
     over_seeds,
 )
-from app.textfile import shown
 
 __all__ = ["DT_RANGE_S", "add_arguments", "run"]
 
@@ -60,7 +61,10 @@ MAX_SEEDS = 64
 def add_arguments(sim: argparse.ArgumentParser) -> None:
     """The options of `antleg hexapod sim` (besides --robot, --gait, --set, --policy)."""
     sim.add_argument(
-        "--cycles", type=float, default=3.0, help=f"gait cycles (default 3, at most {MAX_CYCLES:g})"
+        "--cycles",
+        type=float,
+        default=3.0,
+        help=f"gait cycles (default 3, at most {MAX_CYCLES:g}; at least the first step: 0.5 for the tripod)",
     )
     sim.add_argument("--dt", type=float, default=0.0005, metavar="S", help="physics step (default 0.0005 s)")
     sim.add_argument(
@@ -81,9 +85,17 @@ def add_arguments(sim: argparse.ArgumentParser) -> None:
         "--sweep", choices=SWEEPS, default=None, help="bisect the heaviest body or weakest servo"
     )
     sim.add_argument("--json", action="store_true", help="print one JSON object")
-    sim.add_argument("--export", metavar="FILE.csv", help="play's columns plus the simulated body and feet")
-    sim.add_argument("--record", metavar="FILE.viser", help="a recording of the simulated walk")
+    sim.add_argument(
+        "--export",
+        type=output_file,
+        metavar="FILE.csv",
+        help="play's columns plus the simulated body and feet",
+    )
+    sim.add_argument(
+        "--record", type=output_file, metavar="FILE.viser", help="a recording of the simulated walk"
+    )
     add_log_argument(sim, default=argparse.SUPPRESS)
+    add_force_argument(sim, default=argparse.SUPPRESS)
 
 
 def options(args: argparse.Namespace) -> ModelOptions:
@@ -118,15 +130,34 @@ def run(robot: Robot, args: argparse.Namespace, walks: dict[str, Walk]) -> int:
         raise UsageError("--export, --record, --log and --foxglove take one gait: add --gait")
     if records_run(args) and args.sweep:
         raise UsageError("--log and --foxglove record one simulated walk, not a sweep")
+    outputs = plan_outputs(
+        [
+            Output("--export", args.export, binary=False),
+            Output("--record", args.record, binary=True, what="a .viser recording"),
+            log_output(args),
+        ],
+        inputs=[getattr(args, "robot", None), getattr(args, "leg", None)],
+        force=bool(getattr(args, "force", False)),
+        stdout_for="--json" if args.json else None,
+    )
+    with outputs.people_on_stderr():
+        return _run(robot, args, walks, opt, outputs)
+
+
+def _run(
+    robot: Robot, args: argparse.Namespace, walks: dict[str, Walk], opt: ModelOptions, outputs: Outputs
+) -> int:
     if args.sweep:
         return _simulated(lambda: _sweep(robot, args, walks, opt))
     # A live stream is there before the walk is computed: a taken port is one line at once, and
     # Foxglove can connect while MuJoCo works (the walk streams at its pace once computed).
     early = (
-        open_log(args, hexapod_info(robot, rate_hz=TICK_RATE_HZ)) if getattr(args, "foxglove", None) else None
+        open_log(args, hexapod_info(robot, rate_hz=TICK_RATE_HZ), outputs=outputs)
+        if getattr(args, "foxglove", None)
+        else None
     )
     with logged_run(early) as end:
-        results = _simulated(lambda: _walks(robot, args, walks, opt, recorder=early, end=end))
+        results = _simulated(lambda: _walks(robot, args, walks, opt, outputs, recorder=early, end=end))
     # The other seeds after the first seed's walk is logged (or streamed): the log is that one walk.
     spread = _simulated(
         lambda: {name: _seeds(robot, args, walks[name], opt, f.run) for name, f in results.items()}
@@ -185,21 +216,15 @@ def _figures(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptio
     )
 
 
-def _outputs(robot: Robot, args: argparse.Namespace, fig: Figures) -> None:
+def _outputs(robot: Robot, args: argparse.Namespace, fig: Figures, outputs: Outputs) -> None:
     if args.export:
-        try:
-            write_sim_csv(fig.run, args.export)
-        except OSError as exc:
-            raise UsageError(f"--export {shown(args.export)}: {exc.strerror or exc}") from None
+        outputs.write("--export", sim_csv(fig.run))
     if args.record:
         try:  # lazily, as `antleg hexapod` serves: only a recording needs viser
-            from app.viewer.hexapod.simrecording import write_sim_recording
+            from app.viewer.hexapod.simrecording import record_sim
         except ImportError as exc:
             raise UsageError(f"--record is not available in this build ({exc})") from None
-        try:
-            write_sim_recording(args.record, robot, fig.run)
-        except OSError as exc:
-            raise UsageError(f"--record {shown(args.record)}: {exc.strerror or exc}") from None
+        outputs.write("--record", record_sim(robot, fig.run))
 
 
 def _walks(
@@ -207,6 +232,7 @@ def _walks(
     args: argparse.Namespace,
     walks: dict[str, Walk],
     opt: ModelOptions,
+    outputs: Outputs,
     *,
     recorder: Recorder | None,
     end: RunEnd,
@@ -215,10 +241,10 @@ def _walks(
     results = {name: _figures(robot, args, w, opt) for name, w in walks.items()}
     if args.export or args.record:
         (fig,) = results.values()
-        _outputs(robot, args, fig)
+        _outputs(robot, args, fig, outputs)
     if records_run(args):
         (fig,) = results.values()
-        _log(robot, args, fig.run, recorder=recorder, end=end)
+        _log(robot, args, fig.run, outputs, recorder=recorder, end=end)
     return results
 
 
@@ -232,7 +258,15 @@ def _simulated(compute: Callable[[], T]) -> T:
         raise UsageError(str(exc)) from None
 
 
-def _log(robot: Robot, args: argparse.Namespace, run: Run, *, recorder: Recorder | None, end: RunEnd) -> None:
+def _log(
+    robot: Robot,
+    args: argparse.Namespace,
+    run: Run,
+    outputs: Outputs,
+    *,
+    recorder: Recorder | None,
+    end: RunEnd,
+) -> None:
     """The simulated walk as a flight log: each tick's commands and the simulated body, feet,
     contact forces, servo torques and saturation, stamped at their simulated time from now
     (`recorder`: one already open, ended by the caller; None: opened and ended here)."""
@@ -240,7 +274,7 @@ def _log(robot: Robot, args: argparse.Namespace, run: Run, *, recorder: Recorder
         _log_into(recorder, run, end)
         return
     rate_hz = 1.0 / (run.samples[1].t - run.samples[0].t) if len(run.samples) > 1 else 50.0
-    recorder = open_log(args, hexapod_info(robot, rate_hz=rate_hz))
+    recorder = open_log(args, hexapod_info(robot, rate_hz=rate_hz), outputs=outputs)
     with logged_run(recorder) as own_end:
         assert recorder is not None
         _log_into(recorder, run, own_end)
