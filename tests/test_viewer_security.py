@@ -325,8 +325,12 @@ def test_a_malformed_message_drops_that_client_in_one_line_and_the_server_carrie
                     while True:
                         ws.recv(timeout=5)
         assert _connect(port, own, path=path) == "bytes"  # still serving
-        assert told and all(
-            line.startswith("antleg: dropped a client that sent a malformed message: ") for line in told
-        )
+        malformed = "antleg: dropped a client that sent a malformed message: "
+        dropped_clients = [line for line in told if line.startswith(malformed)]
+        assert len(dropped_clients) == 3  # the bytes that are no message at all
+        # A well-formed message of a type no page sends is dropped alone (app.viewer.gate).
+        assert [line for line in told if line not in dropped_clients] == [
+            "antleg: dropped a page's message: 'Bogus' is not a message a page sends"
+        ]
         assert all("\n" not in line for line in told)
     assert "Traceback" not in capfd.readouterr().err

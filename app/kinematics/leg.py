@@ -442,6 +442,8 @@ class Leg:
         v = L2 * spsi * s3
         w = -L2 * spsi * c3
         rho = math.sqrt(u * u + v * v)
+        if rho == 0.0:  # the foot on the hip (femur = tibia, folded): no θ2 (`ik` gives NaN, the same reason)
+            return IKPoint(nan4, False, Reason.NOT_AT_THIS_THETA3, nan4)
         sa = py / rho
         if abs(sa) > 1.0:
             return IKPoint(nan4, False, Reason.NOT_AT_THIS_THETA3, nan4)

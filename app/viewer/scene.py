@@ -81,6 +81,9 @@ class LegScene:
         self._server = server
         self._leg = leg
         self._lock = threading.Lock()
+        # One tab's shadow nodes are replaced by one call at a time: two at once (a quick second
+        # choice) would each remove what the other is adding under the same names.
+        self._shadow_lock = threading.Lock()
         self._dragging = False
         self.stock_posing = False
         """Pose joints through `ViserUrdf.update_cfg` instead (the baseline of `antleg bench`)."""
@@ -180,23 +183,24 @@ class LegScene:
                 for link, mesh in self._link_meshes.items():
                     mesh.opacity = _opacity(link, keep)
             return
-        with self._lock:
-            old = self._shadows.pop(client.client_id, {})
-        with client.atomic():
-            for handle in old.values():
-                handle.remove()
-            shadows = {}
-            if which != "none":
-                for link, mesh in self._link_meshes.items():
-                    shadows[link] = client.scene.add_mesh_simple(
-                        mesh.name,
-                        vertices=mesh.vertices,
-                        faces=mesh.faces,
-                        color=mesh.color,
-                        opacity=_opacity(link, keep),
-                    )
-        with self._lock:
-            self._shadows[client.client_id] = shadows
+        with self._shadow_lock:
+            with self._lock:
+                old = self._shadows.pop(client.client_id, {})
+            with client.atomic():
+                for handle in old.values():
+                    handle.remove()
+                shadows = {}
+                if which != "none":
+                    for link, mesh in self._link_meshes.items():
+                        shadows[link] = client.scene.add_mesh_simple(
+                            mesh.name,
+                            vertices=mesh.vertices,
+                            faces=mesh.faces,
+                            color=mesh.color,
+                            opacity=_opacity(link, keep),
+                        )
+            with self._lock:
+                self._shadows[client.client_id] = shadows
 
     def show_joint_labels(self, visible: bool, *, client: viser.ClientHandle | None = None) -> None:
         """Show or hide the joint labels (A1, B1, B2, C2, C1); with a `client`, in that tab only."""
@@ -204,18 +208,21 @@ class LegScene:
             for label in self.joint_labels:
                 label.visible = visible
             return
-        with self._lock:
-            old = self._label_shadows.pop(client.client_id, [])
-        for handle in old:
-            handle.remove()
-        if visible:
-            # Shown labels of the same names shadow the shared, hidden ones in this tab.
-            shown = [
-                client.scene.add_label(label.name, label.text, position=label.position, anchor=label.anchor)
-                for label in self.joint_labels
-            ]
+        with self._shadow_lock:
             with self._lock:
-                self._label_shadows[client.client_id] = shown
+                old = self._label_shadows.pop(client.client_id, [])
+            for handle in old:
+                handle.remove()
+            if visible:
+                # Shown labels of the same names shadow the shared, hidden ones in this tab.
+                shown = [
+                    client.scene.add_label(
+                        label.name, label.text, position=label.position, anchor=label.anchor
+                    )
+                    for label in self.joint_labels
+                ]
+                with self._lock:
+                    self._label_shadows[client.client_id] = shown
 
     def forget(self, client_id: int) -> None:
         """Drop a closed tab's variants (viser removed them with its connection)."""

@@ -15,11 +15,21 @@ rules close that:
   (HttpOnly, SameSite=Strict) because viser's client opens its websocket without the page's
   query. `--no-token` (`NO_TOKEN`) opts out on loopback only.
 
+- **Headers.** A request with two of a header these rules read (Host, Origin, Cookie, Upgrade,
+  ...) is refused with 400 and one line: which of the two counts is not left to chance.
+- **Messages.** Every message a page sends passes `app.viewer.gate.MessageGate` before viser
+  decodes it: only what viser's own client could send reaches a callback.
+
+A page refused for want of the token gets a short HTML page saying where the URL with the token
+is printed and how to choose a token (`ANTLEG_TOKEN`); a websocket gets a plain 403.
+
 viser offers no hook for this, and its `process_request` (the static file server) is a closure
 inside `WebsockServer`. `GuardedViserServer` therefore wraps that `process_request` where viser
 hands it to `websockets.asyncio.server.serve`, only while its own server starts (under a lock),
 and refuses to start when the wrapper was not taken: a future viser that binds differently fails
-closed instead of serving unguarded. viser is pinned to 1.1.x in pyproject.toml for this.
+closed instead of serving unguarded. Each connection is made as `_GatedConnection`, whose
+`recv` (what viser's message loop reads) hands each message to the gate first. viser is pinned
+to 1.1.x in pyproject.toml for this.
 """
 
 from __future__ import annotations
@@ -27,6 +37,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hmac
+import html
 import http
 import http.cookies
 import io
@@ -40,10 +51,13 @@ from urllib.parse import parse_qs, urlsplit
 
 import viser
 import websockets.asyncio.server
+import websockets.datastructures
 import websockets.exceptions
 from websockets.asyncio.server import ServerConnection
 from websockets.http11 import Request, Response
+from websockets.typing import Data
 
+from app.viewer.gate import MalformedMessage, MessageGate
 from app.viewer.tokens import NO_TOKEN, TOKEN_MIN_CHARS, NoToken, is_loopback, new_token
 
 __all__ = [
@@ -55,12 +69,25 @@ __all__ = [
     "is_loopback",
     "new_token",
     "parse_origin",
+    "token_page",
 ]
 
 _MAX_REPORTS = 20
 _TOKEN_CHARS = re.compile(r"[A-Za-z0-9._~-]+")
 _LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 _WILDCARD_HOSTS = ("0.0.0.0", "::", "")
+_SINGLE_HEADERS = (
+    "Host",
+    "Origin",
+    "Cookie",
+    "Upgrade",
+    "Connection",
+    "Sec-WebSocket-Key",
+    "Sec-WebSocket-Version",
+    "Accept-Encoding",  # viser's file server reads it with .get, which raises on two
+)
+"""Headers a request may carry once (a browser never sends two; RFC 6455 lets only the
+subprotocol and extension headers repeat)."""
 
 Origin = tuple[str, str, int]
 """(scheme, host, port) with the scheme and host lower-case and the default port filled in."""
@@ -106,6 +133,8 @@ class Verdict:
     reason: str = ""
     set_cookie: bool = False
     """The request carried a valid `?token=`: remember it in the page's cookie."""
+    token_missing: bool = False
+    """Refused for want of the right token (a page then says where to find it)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,7 +218,8 @@ class AccessPolicy:
                 fresh = False
             if not has_token:
                 why = "a wrong token" if token_in_url is not None else "no token"
-                return Verdict(False, f"{why}: open the URL with ?token=… printed when antleg started")
+                reason = f"{why}: open the URL with ?token=… printed when antleg started"
+                return Verdict(False, reason, token_missing=True)
         else:
             fresh = False
         if (headers.get("Upgrade") or "").lower() != "websocket":
@@ -215,12 +245,66 @@ class AccessPolicy:
         )
 
 
+def token_page(policy: AccessPolicy, port: int, *, wrong: bool) -> str:
+    """The HTML a browser gets without the right token: where the URL with it is, how to set one."""
+    bare = html.escape(policy.url(port).split("?", 1)[0])
+    why = (
+        "The token in this address is not this antleg's: a new one is made each time antleg starts."
+        if wrong
+        else "This address has no token."
+    )
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>antleg: open the address with its token</title>
+<style>body{{font:16px/1.5 system-ui,sans-serif;max-width:42em;margin:3em auto;padding:0 1em}}
+code,pre{{background:#f0f0f0;padding:0 .25em}}pre{{padding:.5em;overflow-x:auto}}</style></head>
+<body><h1>Open the address antleg printed</h1>
+<p>{why} antleg needs its token on every request, so that other programs and web pages on
+this computer cannot drive the leg.</p>
+<p>The address to open is printed in the terminal that started antleg, on the line</p>
+<pre>antleg: serving … at {bare}?token=…</pre>
+<p>(<code>antleg hexapod: serving …</code> for the hexapod). Copy that whole address, token
+included, into this tab.</p>
+<p>To choose the token yourself (at least {TOKEN_MIN_CHARS} letters, digits or <code>. _ ~ -</code>),
+start antleg with it in the environment, then open the address with it:</p>
+<pre>ANTLEG_TOKEN=my-own-long-token antleg
+{bare}?token=my-own-long-token</pre>
+<p>(<code>--token</code> does the same on the command line; <code>--no-token</code> turns the
+token off, on loopback only.)</p>
+</body></html>
+"""
+
+
+class _GatedConnection(ServerConnection):
+    """viser's connections, with each message handed to `inbox` before viser reads it.
+
+    `inbox(connection, data)` answers True (pass it on) or False (drop it) and raises to drop
+    the page; until it is set, any message closes the connection (the page reconnects)."""
+
+    inbox: Callable[[ServerConnection, Data], bool] | None = None
+
+    async def recv(self, decode: bool | None = None) -> Data:  # type: ignore[override]
+        while True:
+            data = await super().recv(decode)
+            inbox = self.inbox
+            if inbox is None:
+                raise _NotReady
+            if inbox(self, data):
+                return data
+
+
+class _NotReady(Exception):
+    """A message arrived before the server's gate was in place."""
+
+
 class _Gate:
-    """`AccessPolicy` as a `process_request` in front of viser's own."""
+    """`AccessPolicy` as a `process_request` in front of viser's own, and the message gate's
+    place on every connection."""
 
     def __init__(self, policy: AccessPolicy, report: Callable[[str], None]) -> None:
         self.policy = policy
         self.installed = False
+        self.messages: MessageGate | None = None
+        """Set once the server exists; until then no message is passed on."""
         self._report = report
         self._reported: set[str] = set()
         self._lock = threading.Lock()
@@ -229,10 +313,30 @@ class _Gate:
         self.installed = True
 
         def process_request(connection: ServerConnection, request: Request) -> Response | None:
+            try:
+                return checked(connection, request)
+            except websockets.datastructures.MultipleValuesError as exc:
+                self._tell(f"a repeated header ({exc})")
+                return connection.respond(http.HTTPStatus.BAD_REQUEST, "antleg: refused: a repeated header\n")
+            except Exception as exc:  # never a silent 500: viser's filter hides websockets' own log line
+                self._tell(f"{type(exc).__name__}: {exc}", what="failed to answer a request")
+                return connection.respond(http.HTTPStatus.INTERNAL_SERVER_ERROR, "antleg: internal error\n")
+
+        def checked(connection: ServerConnection, request: Request) -> Response | None:
+            repeated = next((h for h in _SINGLE_HEADERS if len(request.headers.get_all(h)) > 1), None)
+            if repeated is not None:
+                self._tell(f"two {repeated} headers")
+                return connection.respond(
+                    http.HTTPStatus.BAD_REQUEST, f"antleg: refused: more than one {repeated} header\n"
+                )
             port = connection.local_address[1]
             verdict = self.policy.decide(path=request.path, headers=request.headers, local_port=port)
             if not verdict.allowed:
                 self._tell(verdict.reason)
+                upgrade = (request.headers.get("Upgrade") or "").lower() == "websocket"
+                if verdict.token_missing and not upgrade:
+                    page = token_page(self.policy, port, wrong=_query_token(request.path) is not None)
+                    return _html(connection, http.HTTPStatus.FORBIDDEN, page)
                 return connection.respond(http.HTTPStatus.FORBIDDEN, f"antleg: refused: {verdict.reason}\n")
             response = None if inner is None else inner(connection, request)
             if response is None:  # a websocket upgrade viser accepts
@@ -253,10 +357,12 @@ class _Gate:
         logged line (not a traceback); the server and the other clients carry on."""
 
         async def guarded(connection: ServerConnection) -> None:
+            if isinstance(connection, _GatedConnection):
+                connection.inbox = self._inbox
             try:
                 await handler(connection)
-            except websockets.exceptions.ConnectionClosed:
-                raise
+            except (websockets.exceptions.ConnectionClosed, _NotReady):
+                return
             except Exception as exc:  # a malformed message: msgspec, a bad type, a bad field
                 text = (str(exc).strip().splitlines() or [""])[0]
                 self._tell(
@@ -264,6 +370,18 @@ class _Gate:
                 )
 
         return guarded
+
+    def _inbox(self, connection: ServerConnection, data: Data) -> bool:
+        messages = self.messages
+        if messages is None:
+            raise _NotReady
+        try:
+            return messages.admit(connection, data)
+        except MalformedMessage:
+            raise
+        except Exception as exc:  # the gate itself failed: drop the message, never pass it on
+            self._tell(f"{type(exc).__name__}: {exc}", what="could not check a message")
+            return False
 
     def _tell(self, reason: str, *, what: str = "refused a connection") -> None:
         # Once per reason, and a few reasons at most: a client retrying in a loop, or forging a
@@ -290,6 +408,9 @@ def _gated_serve(gate: _Gate) -> Iterator[None]:
     original = module.serve
 
     def serve(handler: Any, *args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+        if kwargs.get("create_connection") is not None:  # a viser that makes its own: not guarded
+            return original(handler, *args, process_request=process_request, **kwargs)
+        kwargs["create_connection"] = _GatedConnection
         return original(gate.guard(handler), *args, process_request=gate.wrap(process_request), **kwargs)
 
     with _START_LOCK:
@@ -316,7 +437,8 @@ class GuardedViserServer(viser.ViserServer):
         report: Callable[[str], None] | None = None,
     ) -> None:
         self.policy = policy
-        gate = _Gate(policy, report or _to_stderr)
+        report = report or _to_stderr
+        gate = _Gate(policy, report)
         # viser prints a banner with the bare URL (no token); the caller prints the real one.
         with _gated_serve(gate), contextlib.redirect_stdout(io.StringIO()):
             super().__init__(host=policy.host, port=port, verbose=False)
@@ -326,6 +448,12 @@ class GuardedViserServer(viser.ViserServer):
                 f"viser {viser.__version__} started without antleg's origin check; "
                 "this antleg needs viser 1.1.x"
             )
+        try:
+            self.message_gate = MessageGate(self, report=report)
+        except RuntimeError:
+            self.stop()
+            raise
+        gate.messages = self.message_gate
 
     def request_share_url(self, verbose: bool = True) -> str | None:
         """Refused: a public tunnel would hand the robot to anyone with the link."""
@@ -335,6 +463,18 @@ class GuardedViserServer(viser.ViserServer):
     def url(self) -> str:
         """The address to open (with its token when one is needed)."""
         return self.policy.url(self.get_port())
+
+
+def _html(connection: ServerConnection, status: http.HTTPStatus, page: str) -> Response:
+    response = connection.respond(status, "")
+    body = page.encode()
+    del response.headers["Content-Type"]
+    del response.headers["Content-Length"]
+    response.headers["Content-Type"] = "text/html; charset=utf-8"
+    response.headers["Content-Length"] = str(len(body))
+    response.headers["X-Frame-Options"] = "DENY"
+    response.headers["Content-Security-Policy"] = "frame-ancestors 'none'"
+    return dataclasses.replace(response, body=body)
 
 
 def _to_stderr(line: str) -> None:

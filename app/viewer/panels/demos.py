@@ -65,6 +65,7 @@ class DemoPanel:
                 self.upload = gui.add_upload_button("Play a CSV", mime_type="text/csv")
             # Each tab adds its own plots and pause here (`add_plots`).
             self.plots_folder = gui.add_folder("Plots", expand_by_default=False)
+        self._params_lock = threading.Lock()  # a quick second choice must not build into the first's
         self._build_params()
         self._tab_plots: list[TabPlots] = []
         self._plots_lock = threading.Lock()
@@ -169,17 +170,18 @@ class DemoPanel:
 
     # ------------------------------------------------------------------ internals
     def _build_params(self) -> None:
-        for handle in self._params.values():
-            handle.remove()
-        spec = demos.DEMOS[self._by_label[self.choice.value]]
-        values = spec.defaults(self._controller.leg)
-        with self._params_folder:
-            self._params = {
-                p.name: self._server.gui.add_number(
-                    p.label, float(values[p.name]), min=p.low, max=p.high, step=p.step
-                )
-                for p in spec.params
-            }
+        with self._params_lock:
+            for handle in self._params.values():
+                handle.remove()
+            spec = demos.DEMOS[self._by_label[self.choice.value]]
+            values = spec.defaults(self._controller.leg)
+            with self._params_folder:
+                self._params = {
+                    p.name: self._server.gui.add_number(
+                        p.label, float(values[p.name]), min=p.low, max=p.high, step=p.step
+                    )
+                    for p in spec.params
+                }
 
     def _trajectory(self) -> demos.Trajectory | None:
         spec = demos.DEMOS[self._by_label[self.choice.value]]

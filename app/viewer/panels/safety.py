@@ -12,6 +12,8 @@ from collections.abc import Callable
 
 import viser
 
+from app.viewer.gate import protect
+
 __all__ = ["ESTOP_HOTKEY", "SafetyBar"]
 
 ESTOP_HOTKEY = "escape"
@@ -52,6 +54,7 @@ class SafetyBar:
         self.command = gui.add_command(
             "E-STOP", description=f"all outputs of {what} off until armed again", hotkey=ESTOP_HOTKEY
         )
+        protect(server, self.estop, self.disarm, self.command)  # a page may only click them
 
         @self.estop.on_click
         def _(_: viser.GuiEvent) -> None:
