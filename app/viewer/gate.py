@@ -34,6 +34,7 @@ import itertools
 import math
 import threading
 import time
+import warnings
 import weakref
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -460,7 +461,9 @@ class MessageGate:
             self._log.drop("message", f"{_show(kind)} is not a message a page sends")
             return False
         try:
-            message = vm.Message.deserialize(data)
+            with warnings.catch_warnings():  # viser warns of a tuple of the wrong length; the rule says it
+                warnings.simplefilter("ignore")
+                message = vm.Message.deserialize(data)
         except Exception as exc:  # missing or mistyped fields: what viser would choke on
             text = (str(exc).strip().splitlines() or [""])[0]
             raise MalformedMessage(f"{kind}: {type(exc).__name__}: {text}") from None
