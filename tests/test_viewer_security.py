@@ -334,3 +334,82 @@ def test_a_malformed_message_drops_that_client_in_one_line_and_the_server_carrie
         ]
         assert all("\n" not in line for line in told)
     assert "Traceback" not in capfd.readouterr().err
+
+
+# ------------------------------------------------------------------ repeated headers, the token page
+def _raw_request(port: int, path: str, headers: list[tuple[str, str]]) -> tuple[int, bytes]:
+    """Send exactly these header lines (repeats included); return the status and the reply's start."""
+    lines = [f"GET {path} HTTP/1.1", *(f"{k}: {v}" for k, v in headers), "", ""]
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall("\r\n".join(lines).encode())
+        reply = b""
+        while b"\r\n\r\n" not in reply:
+            chunk = sock.recv(4096)
+            if not chunk:
+                break
+            reply += chunk
+    return int(reply.split(b" ", 2)[1]), reply
+
+
+def test_a_repeated_security_header_is_refused_with_400_and_one_line_never_a_silent_500():
+    policy = AccessPolicy.for_host("127.0.0.1")
+    with _server(policy) as (server, told):
+        port = server.get_port()
+        path = f"/?token={policy.token}"
+        upgrade = [
+            ("Host", f"127.0.0.1:{port}"),
+            ("Origin", f"http://127.0.0.1:{port}"),
+            ("Upgrade", "websocket"),
+            ("Connection", "Upgrade"),
+            ("Sec-WebSocket-Key", "dGhlIHNhbXBsZSBub25jZQ=="),
+            ("Sec-WebSocket-Version", "13"),
+            ("Sec-WebSocket-Protocol", SUBPROTOCOL),
+            ("Cookie", f"{policy.cookie_name(port)}={policy.token}"),
+            ("Accept-Encoding", "gzip"),
+        ]
+        assert _raw_request(port, path, upgrade)[0] == 101  # the request itself is a good one
+        second = {
+            "Host": "evil.example",
+            "Origin": "http://evil.example",
+            "Upgrade": "h2c",
+            "Connection": "keep-alive",
+            "Sec-WebSocket-Key": "AAAAAAAAAAAAAAAAAAAAAA==",
+            "Sec-WebSocket-Version": "8",
+            "Cookie": f"{policy.cookie_name(port)}=forged",
+            "Accept-Encoding": "br",
+        }
+        for name, value in second.items():
+            for headers in (upgrade, [h for h in upgrade if h[0] in ("Host", "Cookie", "Accept-Encoding")]):
+                if not any(k == name for k, _ in headers):
+                    continue
+                status, reply = _raw_request(port, path, [*headers, (name, value)])
+                assert status == 400, (name, reply)
+                assert f"more than one {name} header".encode() in reply
+        assert sorted(told) == sorted(f"antleg: refused a connection: two {name} headers" for name in second)
+        assert _raw_request(port, path, upgrade)[0] == 101  # still serving
+
+
+def test_a_page_without_the_token_says_where_the_url_is_and_how_to_set_one():
+    policy = AccessPolicy.for_host("127.0.0.1")
+    with _server(policy) as (server, told):
+        port = server.get_port()
+        cases = (("/", "has no token"), ("/?token=from-an-earlier-start", "a new one is made each time"))
+        for path, says in cases:
+            with pytest.raises(urllib.error.HTTPError) as info:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=10)
+            reply = info.value
+            assert reply.code == 403
+            assert reply.headers["Content-Type"].startswith("text/html")
+            assert reply.headers["X-Frame-Options"] == "DENY"
+            page = reply.read().decode()
+            assert says in page
+            assert "the terminal that started antleg" in page
+            assert f"http://127.0.0.1:{port}/?token=" in page  # what the printed URL looks like
+            assert "ANTLEG_TOKEN=" in page and "--token" in page
+            assert policy.token not in page  # never the token itself
+        # A websocket without the token gets a plain 403, no page.
+        with pytest.raises(websockets.exceptions.InvalidStatus) as ws_info:
+            _connect(port, f"http://127.0.0.1:{port}")
+        assert _status(ws_info.value) == 403
+        assert b"<html" not in ws_info.value.response.body
+        assert told and all("\n" not in line for line in told)

@@ -75,6 +75,9 @@ def test_on_loopback_a_page_without_the_token_is_refused(browser):
     try:
         reply = page.goto(f"http://127.0.0.1:{port}/")
         assert reply is not None and reply.status == 403 and "token" in page.inner_text("body")
+        # Not a bare 403: the page says where the URL with the token is, and how to choose one.
+        text = page.inner_text("body")
+        assert "the terminal that started antleg" in text and "ANTLEG_TOKEN=" in text, text
         assert app.server.url().startswith(f"http://127.0.0.1:{port}/?token=")
         open_app(page, app.server.url())
         assert len(app.server.get_clients()) == 1
