@@ -180,7 +180,9 @@ def _sequence(value: object, length: int) -> Reason:
 
 def _slider(handle: Any, value: object) -> Reason:
     why = _within(value, handle.min, handle.max, integer=_is_int_valued(handle))
-    return why or _on_grid(float(value), int(handle.precision))  # type: ignore[arg-type]
+    if why or value in (handle.min, handle.max):  # an end is always reachable (End, Home)
+        return why
+    return _on_grid(float(value), int(handle.precision))  # type: ignore[arg-type]
 
 
 def _number(handle: Any, value: object) -> Reason:
