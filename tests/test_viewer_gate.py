@@ -312,6 +312,7 @@ def _state(rig: Rig, client: viser.ClientHandle) -> dict[str, tuple[Any, ...]]:
 def test_nothing_a_page_must_not_send_reaches_a_handle_or_a_callback(rig: Rig, capfd) -> None:
     began = time.monotonic()
     with page(rig.server) as hostile:
+        rig.settle(hostile)  # the page's own tab is built
         messages = _hostile_messages(rig, hostile.client)
         before, dropped = _state(rig, hostile.client), rig.gate.dropped
         gizmo = rig.app.scene.gizmo
@@ -404,6 +405,7 @@ def _valid_values(handle: Any) -> list[Any]:
 
 def test_every_value_a_widget_can_send_is_taken_without_a_traceback(rig: Rig, capfd) -> None:
     with page(rig.server) as tab:
+        rig.settle(tab)  # the page's own tab is built
         handles = [h for h in rig.handles(tab.client).values() if getattr(h, "label", "") not in HEAVY]
         sent = 0
         for _ in range(2):
@@ -543,6 +545,7 @@ def _fuzz_messages(rig: Rig, client: viser.ClientHandle, n: int, seed: int) -> l
 def test_fuzzed_message_shapes_leave_no_traceback(which: str, count: int, request, capfd) -> None:
     rig = request.getfixturevalue(f"{which}_rig")
     with page(rig.server) as fuzzer:
+        rig.settle(fuzzer)  # the page's own tab is built
         messages = _fuzz_messages(rig, fuzzer.client, count, seed=25)
         for message in messages:
             fuzzer.send(message)
