@@ -31,7 +31,7 @@ from app.study.points import point_of
 from app.viewer.app import OPENING_FOV
 from app.viewer.camera import covered, fit_view
 from app.viewer.scene import MM
-from app.viewer.study.data import StudyData
+from app.viewer.study.data import COST, StudyData
 from app.viewer.study.plot import scatter_svg
 
 __all__ = ["DIRECTIONS", "PAPER", "POINT", "DrawnLeg", "StudyView", "default_direction"]
@@ -129,7 +129,7 @@ class StudyView:
             + (f" ({refused} refused by their computation)" if refused else "")
         )
 
-        metrics = [c for c in data.numeric if c not in data.varied and c not in ("wall_s", "cpu_s")]
+        metrics = [c for c in data.numeric if c not in data.varied and c not in COST]
         choices = tuple(data.numeric) or ("(no numbers)",)
         x0 = metrics[0] if metrics else choices[0]
         y0 = metrics[1] if len(metrics) > 1 else (choices[1] if len(choices) > 1 else choices[0])

@@ -18,14 +18,17 @@ import pyarrow as pa
 from app.legfile import LegFileError
 from app.study.file import StudyFile, StudyFileError, load_study
 from app.study.keys import Base
+from app.study.measure import BOOKKEEPING as RESULT_BOOKKEEPING
 from app.study.points import study_base
 from app.study.results import PREFIX, read_results
 from app.textfile import shown
 
-__all__ = ["BOOKKEEPING", "StudyData", "StudyViewError", "default_study_file"]
+__all__ = ["BOOKKEEPING", "COST", "StudyData", "StudyViewError", "default_study_file"]
 
-BOOKKEEPING = ("key", "antleg_version", "status", "error")
-"""Columns that are not a point's values or measurements."""
+COST = ("wall_s", "cpu_s")
+"""What a point cost: numbers that may be plotted, but are no metric of the leg."""
+BOOKKEEPING = tuple(c for c in RESULT_BOOKKEEPING if c not in COST)
+"""Columns that are not a point's values or measurements (the timestep is a setting of the run)."""
 
 
 class StudyViewError(ValueError):
