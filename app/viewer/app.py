@@ -145,6 +145,8 @@ class LegApp:
 
     def _tab_opened(self, client: viser.ClientHandle) -> None:
         self.open_tab(client)
+        self.scene.attach_labels(client)
+        self.scene.relabel(self.controller.pose)
         camera = client.camera
         if camera.image_height and abs(camera.image_width / camera.image_height - OPENING_ASPECT) > 0.1:
             # Not the window the opening view was framed for: the leg framed in the part of
@@ -177,6 +179,7 @@ class LegApp:
             self.servos.show(pose)
             self.theta3.show(pose)
             self.readouts.show(pose)
+        self.scene.relabel(pose)  # labels follow the pose at the panels' pace, off the drag path
 
     def _leg_changed(self, leg: Leg) -> None:
         # A new calibration (trim, direction): same geometry, new pulses.
@@ -195,6 +198,7 @@ class LegApp:
     def close(self) -> None:
         """Stop the app's threads, the bridge and the server."""
         self.panels.close()
+        self.scene.close_labels()
         self.workspace.close()
         self.demos.close()
         self.hardware.close()

@@ -10,6 +10,7 @@ subsystem (SFB-F, SFB-C, the parallelogram) while the rest fades.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -29,6 +30,7 @@ from app.kinematics import Leg
 from app.model.meshes import COLOURS, LINK_COLOURS, Drawing, link_origins
 from app.viewer.camera import bounding_sphere
 from app.viewer.controller import Pose
+from app.viewer.labels import CHANNELS, JOINTS, anchors, box_size, channel_point, place, project, unproject
 
 __all__ = ["HIGHLIGHTS", "MM", "Highlight", "LegScene", "Mover", "qmul", "revolute_frames", "set_wxyz"]
 
@@ -42,9 +44,12 @@ FADED = 0.12
 BODY_OPACITY = 0.45
 """The housing and servos are context: see-through, so they never hide a five-bar."""
 
-LABEL_OUT = 2.0
-"""How far out along its axis a channel label stands, as a multiple of the shaft point's radius."""
 LEADER = (120, 120, 120)
+LABEL_PERIOD_S = 0.1
+"""A tab's labels are placed again at most this often after its camera or the pose moved."""
+CSS_HEIGHT_PX = 800.0
+"""The tallest canvas (CSS px) assumed when the page reports more device pixels: a label's
+size is known in CSS px only, so on a high-density screen it is taken as larger, never smaller."""
 JOINT_ANCHORS = {
     # Which corner of each joint label sits on its joint: chosen so that no two labels meet in
     # any preset (the hip's label goes down and right of A1, the knee's down and left of B1, …).
@@ -87,7 +92,12 @@ class LegScene:
         self._trail_sent = 0.0
         self._shadows: dict[int, dict[str, viser.MeshHandle]] = {}
         """Tab → its own variants of the links while it highlights a subsystem."""
-        self._label_shadows: dict[int, list[viser.LabelHandle]] = {}
+        self._tab_labels: dict[int, _TabLabels] = {}
+        """Tab → its own placed labels (placed for its camera)."""
+        self._label_inputs: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._label_cv = threading.Condition()
+        self._label_dirty: set[int] = set()
+        self._label_closed = False
         self.trail_period_s = 0.1
         """The trail is context, not feedback: redrawn at most this often (0: every pose)."""
         scene = server.scene
@@ -160,6 +170,9 @@ class LegScene:
                 self._dragging = event.phase != "end"
             on_drag(event.phase, np.asarray(event.target.position, dtype=float) / MM)
 
+        self._label_thread = threading.Thread(target=self._place_loop, daemon=True, name="antleg-labels")
+        self._label_thread.start()
+
     @property
     def gizmo(self) -> viser.TransformControlsHandle:
         """The foot gizmo (browser tests and benchmarks drive it)."""
@@ -205,23 +218,111 @@ class LegScene:
                 label.visible = visible
             return
         with self._lock:
-            old = self._label_shadows.pop(client.client_id, [])
-        for handle in old:
-            handle.remove()
-        if visible:
-            # Shown labels of the same names shadow the shared, hidden ones in this tab.
-            shown = [
-                client.scene.add_label(label.name, label.text, position=label.position, anchor=label.anchor)
-                for label in self.joint_labels
-            ]
+            tab = self._tab_labels.get(client.client_id)
+            if tab is None:
+                return
+            tab.joints = visible
+        self._mark(client.client_id)
+
+    def attach_labels(self, client: viser.ClientHandle) -> None:
+        """Give a tab its own labels, placed for its camera; placed again as the camera moves."""
+        with self._lock:
+            self._tab_labels[client.client_id] = _TabLabels(client=client)
+
+        @client.camera.on_update
+        def _(_: viser.CameraHandle) -> None:
+            self._mark(client.client_id)
+
+        self._mark(client.client_id)
+
+    def relabel(self, pose: Pose) -> None:
+        """Place every tab's labels again for `pose` (called with the paced panels, not per drag event)."""
+        with self._label_cv:
+            self._label_inputs = pose.inputs
             with self._lock:
-                self._label_shadows[client.client_id] = shown
+                self._label_dirty.update(self._tab_labels)
+            self._label_cv.notify()
+
+    def close_labels(self) -> None:
+        """Stop the thread that places the labels."""
+        with self._label_cv:
+            self._label_closed = True
+            self._label_cv.notify()
+        self._label_thread.join(timeout=1.0)
+
+    def _mark(self, client_id: int) -> None:
+        with self._label_cv:
+            self._label_dirty.add(client_id)
+            self._label_cv.notify()
+
+    def _place_loop(self) -> None:
+        # At most one placement a period for all tabs: orbiting the camera or dragging sends
+        # 60 updates a second, and a label read a tenth of a second late still reads.
+        while True:
+            with self._label_cv:
+                while not self._label_closed and not self._label_dirty:
+                    self._label_cv.wait()
+                if self._label_closed:
+                    return
+                dirty, self._label_dirty = self._label_dirty, set()
+                inputs = self._label_inputs
+            for client_id in dirty:
+                with self._lock:
+                    tab = self._tab_labels.get(client_id)
+                if tab is not None:
+                    self._place(tab, inputs)
+            time.sleep(LABEL_PERIOD_S)
+
+    def _place(self, tab: _TabLabels, inputs: tuple[float, float, float, float]) -> None:
+        camera = tab.client.camera
+        if not camera.image_height:
+            return  # no camera reported yet: its first report places the labels
+        texts = CHANNELS + (JOINTS if tab.joints else ())
+        height = min(float(camera.image_height), CSS_HEIGHT_PX)
+        lens = {
+            "position": np.asarray(camera.position, dtype=float),
+            "look_at": np.asarray(camera.look_at, dtype=float),
+            "up": np.asarray(camera.up_direction, dtype=float),
+            "fov": float(camera.fov),
+            "width_px": height * float(camera.image_width) / float(camera.image_height),
+            "height_px": height,
+        }
+        where = anchors(self._leg, self._drawing, np.asarray(inputs))
+        points = np.array([where[t] for t in texts]) * MM
+        px, depth = project(points, **lens)
+        depth = np.maximum(depth, 1e-3)
+        at = unproject(place(px, [box_size(t) for t in texts]), depth, **lens)
+        scene = tab.client.scene
+        with tab.client.atomic():
+            if len(tab.labels) != len(texts):
+                for handle in tab.labels:
+                    handle.remove()
+                if tab.leaders is not None:
+                    tab.leaders.remove()
+                tab.labels = [
+                    scene.add_label(
+                        f"/labels/{i}/{'channel' if t in CHANNELS else 'joint'}_label",
+                        t,
+                        anchor="center-center",
+                    )
+                    for i, t in enumerate(texts)
+                ]
+                tab.leaders = scene.add_line_segments(
+                    "/labels/leaders",
+                    points=np.zeros((len(texts), 2, 3), dtype=np.float32),
+                    colors=LEADER,
+                    thickness=1.0,
+                    thickness_units="screen",
+                )
+            for handle, p in zip(tab.labels, at, strict=True):
+                handle.position = (float(p[0]), float(p[1]), float(p[2]))
+            tab.leaders.points = np.stack([points, at], axis=1).astype(np.float32)
 
     def forget(self, client_id: int) -> None:
         """Drop a closed tab's variants (viser removed them with its connection)."""
         with self._lock:
             self._shadows.pop(client_id, None)
-            self._label_shadows.pop(client_id, None)
+            self._tab_labels.pop(client_id, None)
 
     def leg_sphere(self, inputs: tuple[float, float, float, float]) -> tuple[np.ndarray, float]:
         """Centre (mm) and radius (mm) of a sphere round the leg in this pose: the hip's
@@ -235,28 +336,22 @@ class LegScene:
         return centre, radius
 
     def _add_channel_labels(self, frames: Mapping[str, str]) -> list[viser.LabelHandle]:
-        # On each input shaft, where its proximal arc meets the revolute axis w: the label
-        # turns with the shaft, so moving a slider shows which shaft is that channel.
-        # The four points crowd round the hip, so each label stands out along its own axis on
-        # a thin leader line: measured on screen (tests/browser/test_labels.py), no two labels
-        # then overlap in any preset.
-        dr, labels = self._drawing, []
+        # On each input shaft, where its proximal arc meets the revolute axis w. These shared
+        # labels stay hidden: each tab draws its own, placed for its camera (`_place`), since
+        # only a layout made for the camera keeps the labels apart in every pose.
+        labels = []
         for ch in (1, 2, 3, 4):
             frame = frames.get(f"shaft_{ch}")
             if frame is None:
                 continue
-            on = (dr.radii[ch][0] + 0.35 * dr.size.unit) * dr.axes[ch] * MM
-            at = LABEL_OUT * on
-            self._server.scene.add_line_segments(
-                f"{frame}/channel_leader",
-                points=np.array([[on, on + 0.85 * (at - on)]], dtype=np.float32),
-                colors=LEADER,
-                thickness=1.0,
-                thickness_units="screen",
-            )
+            at = channel_point(self._drawing, ch) * MM
             labels.append(
                 self._server.scene.add_label(
-                    f"{frame}/channel_label", f"ch{ch}", position=tuple(at), anchor="center-center"
+                    f"{frame}/channel_label",
+                    f"ch{ch}",
+                    position=tuple(at),
+                    anchor="center-center",
+                    visible=False,
                 )
             )
         return labels
@@ -326,6 +421,16 @@ class LegScene:
     def drag_ended(self, pose: Pose) -> None:
         """Put the gizmo back on the foot (the red marker keeps showing the refused target)."""
         self._gizmo.position = tuple(c * MM for c in pose.foot)
+
+
+@dataclasses.dataclass
+class _TabLabels:
+    """One tab's own labels (mutable: replaced as its joint labels are shown or hidden)."""
+
+    client: viser.ClientHandle
+    joints: bool = False
+    labels: list[viser.LabelHandle] = dataclasses.field(default_factory=list)
+    leaders: viser.LineSegmentsHandle | None = None
 
 
 def _opacity(link: str, keep: frozenset[str]) -> float | None:

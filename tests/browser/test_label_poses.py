@@ -1,0 +1,96 @@
+"""No two labels overlap on screen away from the home pose: 20 reachable poses × the ¾ and front views.
+
+Poses are set through the controller; the labels' boxes are measured in the page
+(tests/browser/labelboxes.py) once they have stopped moving.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from labelboxes import label_boxes, overlapping
+from pages import close_notifications, open_app, wait_until
+
+from app.kinematics import Leg
+from app.viewer.serve import start
+
+pytestmark = pytest.mark.browser
+
+PRESETS = {"¾ view": "three-quarter", "front": "front"}
+
+
+def _poses(leg: Leg, count: int) -> list[np.ndarray]:
+    # Mostly at the limits: stretched and abducted poses are where labels crowded.
+    rng = np.random.default_rng(28)
+    poses: list[np.ndarray] = []
+    while len(poses) < count:
+        u = rng.choice([-1.0, -0.7, 0.7, 1.0], size=4) * rng.uniform(0.8, 1.0, size=4)
+        q = leg.input_min + 0.5 * (u + 1.0) * (leg.input_max - leg.input_min)
+        st = leg.fk(q)
+        if bool(np.all(leg.ik(st.foot, st.theta3).reachable)):
+            poses.append(q)
+    return poses
+
+
+@pytest.fixture(scope="module")
+def app() -> Iterator[object]:
+    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=False)
+    yield leg_app
+    leg_app.close()
+
+
+@pytest.fixture(scope="module")
+def page(browser, app) -> Iterator[object]:
+    page = browser.new_page()
+    page.set_viewport_size({"width": 1280, "height": 800})
+    open_app(page, app.server.url())
+    close_notifications(page)
+    wait_until(lambda: len(app.tabs) == 1)
+    uuid = page.locator("label", has_text="joint labels").first.get_attribute("for")
+    page.locator(f'[id="{uuid}"]').check()
+    wait_until(lambda: len(label_boxes(page)) == 9, timeout=60.0)
+    yield page
+    page.close()
+
+
+def _settled(page) -> list[dict]:
+    last: list[list[dict]] = [label_boxes(page)]
+
+    def still() -> bool:
+        time.sleep(0.4)
+        now = label_boxes(page)
+        same = len(now) == len(last[-1]) and all(
+            abs(a["left"] - b["left"]) < 0.5 and abs(a["top"] - b["top"]) < 0.5
+            for a, b in zip(now, last[-1], strict=True)
+        )
+        last.append(now)
+        return same
+
+    wait_until(still, timeout=60.0)
+    return last[-1]
+
+
+def test_labels_apart_in_stretched_and_abducted_poses(page, app):
+    client = next(iter(app.server.get_clients().values()))
+    crowded = []
+    for button, preset in PRESETS.items():
+        page.get_by_role("button", name=button, exact=True).click()
+        expected = np.array(app.view.preset(preset, client.camera).direction)
+
+        def looks_along(expected: np.ndarray = expected) -> bool:
+            d = np.subtract(client.camera.position, client.camera.look_at)
+            return bool(np.allclose(d / np.linalg.norm(d), expected, atol=1e-3))
+
+        wait_until(looks_along, timeout=60.0)
+        for q in _poses(app.leg, 20):
+            app.controller.set_inputs(tuple(float(v) for v in q), source="jog")
+            time.sleep(0.3)  # the pose reaches the page, then the labels are placed for it
+            boxes = _settled(page)
+            assert len(boxes) == 9
+            pairs = overlapping(boxes)
+            if pairs:
+                crowded.append((preset, np.round(np.degrees(q)).tolist(), pairs))
+    assert crowded == []
