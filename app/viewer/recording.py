@@ -58,6 +58,10 @@ def record(leg: Leg, model: ModelFiles, traj: Trajectory, *, fps: float = DEFAUL
             server, leg, model.urdf, joint_names=model.joints, on_drag=_ignore, generated=model.generated
         )
         scene.gizmo.visible = False  # nothing to drag in a recording
+        # A recording is watched from any camera, so there is no view to place the labels for:
+        # the channel labels stand on their shaft points.
+        for label in scene.channel_labels:
+            label.visible = True
         scene.trail_period_s = 0.0  # frames are virtual time: draw the trail on every one
         controller = LegController(leg)
         centre, radius = scene.leg_sphere(controller.pose.inputs)
@@ -73,6 +77,7 @@ def record(leg: Leg, model: ModelFiles, traj: Trajectory, *, fps: float = DEFAUL
         for q in inputs:
             controller.set_inputs(q, source="recording")
             serializer.insert_sleep(dt)
+        scene.close_labels()  # its thread places labels for tabs; a recording has none
         return serializer.serialize()
     finally:
         with _quiet():

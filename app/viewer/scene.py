@@ -292,6 +292,9 @@ class LegScene:
         px, depth = project(points, **lens)
         depth = np.maximum(depth, 1e-3)
         at = unproject(place(px, [box_size(t) for t in texts]), depth, **lens)
+        if tab.placed is not None and tab.placed.shape == at.shape and np.allclose(tab.placed, at, atol=1e-3):
+            return  # nothing moved on this tab's screen: nothing to send
+        tab.placed = at
         scene = tab.client.scene
         with tab.client.atomic():
             if len(tab.labels) != len(texts):
@@ -431,6 +434,8 @@ class _TabLabels:
     joints: bool = False
     labels: list[viser.LabelHandle] = dataclasses.field(default_factory=list)
     leaders: viser.LineSegmentsHandle | None = None
+    placed: np.ndarray | None = None
+    """Where the labels were last put (scene units), so that an unchanged layout is not sent again."""
 
 
 def _opacity(link: str, keep: frozenset[str]) -> float | None:
