@@ -6,7 +6,7 @@ import itertools
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app.kinematics import Leg
@@ -53,8 +53,7 @@ reachable_inputs = st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=4, m
 def test_no_two_placed_boxes_meet(inputs, joints):
     state = LEG.fk(inputs)
     solution = LEG.ik(state.foot, state.theta3)
-    if not bool(np.all(solution.reachable)):
-        return  # not a pose the leg can hold
+    assume(bool(np.all(solution.reachable)))  # a pose the leg can hold
     texts = CHANNELS + (JOINTS if joints else ())
     points = anchors(LEG, DRAWING, inputs)
     sizes = [box_size(t) for t in texts]
