@@ -2,9 +2,10 @@
 
 Pure numpy. The anchors (a shaft point, a joint) are projected through the tab's camera; each
 label then sits on a circle round the middle of the anchors' screen box, at the end of a leader
-from its anchor, in slots spaced evenly round the circle and given out in the anchors' own order
-round it (so leaders cross little). The circle is wide enough that neighbouring slots are more
-than two label half-diagonals apart, so no two label boxes can meet, whatever the pose or view.
+from its anchor. The slots are spaced evenly round the circle, and each label takes the slot that
+makes the leaders' total length least (so no two leaders cross). The circle is wide enough that
+neighbouring slots are more than two label half-diagonals apart, so no two label boxes can meet,
+whatever the pose or view.
 
 Example:
     >>> anchors = np.array([[100.0, 100.0], [101.0, 100.0], [100.0, 101.0]])
@@ -138,16 +139,46 @@ def place(anchors_px: npt.ArrayLike, sizes_px: npt.ArrayLike, *, gap_px: float =
     diagonal = float(np.max(np.linalg.norm(sizes, axis=1)))
     spacing = (diagonal + gap_px) / (2.0 * math.sin(math.pi / n))
     radius = max(float(np.max(np.linalg.norm(rel, axis=1))) + OUT_PX + 0.5 * diagonal, spacing)
-    # Anchors at the very centre have no direction of their own: straight up, then round.
     angle = np.arctan2(rel[:, 1], rel[:, 0])
     order = np.argsort(angle, kind="stable")
     step = 2.0 * math.pi / n
     slots = step * np.arange(n)
     # Turn the ring so that the slots sit, on the whole, nearest their anchors' directions.
     offset = float(np.angle(np.sum(np.exp(1j * (angle[order] - slots)))))
-    out = np.empty_like(a)
     theta = offset + slots
-    out[order] = centre + radius * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    ring = centre + radius * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    return ring[_shortest(np.linalg.norm(a[:, None, :] - ring[None, :, :], axis=-1))]
+
+
+def _shortest(cost: Array) -> npt.NDArray[np.intp]:
+    """The slot for each label that makes the leaders' total length least (exact, over subsets).
+
+    A least-total-length matching of points to points has no two segments crossing (swapping the
+    ends of two crossing segments would shorten both), so no two leaders cross.
+    """
+    n = len(cost)
+    best = np.full(1 << n, np.inf)
+    choice = np.zeros(1 << n, dtype=np.intp)
+    best[0] = 0.0
+    for mask in range(1 << n):
+        if not np.isfinite(best[mask]):
+            continue
+        label = mask.bit_count()
+        if label == n:
+            continue
+        for slot in range(n):
+            bit = 1 << slot
+            if mask & bit:
+                continue
+            c = best[mask] + cost[label, slot]
+            if c < best[mask | bit]:
+                best[mask | bit] = c
+                choice[mask | bit] = slot
+    out = np.empty(n, dtype=np.intp)
+    mask = (1 << n) - 1
+    for label in range(n - 1, -1, -1):
+        out[label] = choice[mask]
+        mask &= ~(1 << out[label])
     return out
 
 
