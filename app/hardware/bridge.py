@@ -90,6 +90,8 @@ class Bridge:
         if not 0 <= slew_us_per_s < math.inf:
             raise ValueError(f"slew_us_per_s must be finite and >= 0, got {slew_us_per_s}")
         self._rate_hz = float(rate_hz)
+        self.slew_us_per_s = float(slew_us_per_s)
+        """The largest pulse change per second the bridge sends on any channel (0 = unlimited)."""
         self._slew_step_us = slew_us_per_s / self._rate_hz if slew_us_per_s > 0 else math.inf
         self._reconnect_s = reconnect_s
         self._handshake_s = handshake_s
@@ -301,6 +303,14 @@ class Bridge:
             return self._reject()
         pulses, clamped = cal.pulses_of(q)
         return self._set_target(cal, pulses, clamped, inputs_rad=q)
+
+    def pulses_of(self, inputs_rad: Sequence[float] | npt.ArrayLike) -> tuple[float, ...] | None:
+        """The pulses `command(inputs_rad)` would target, clamped; None where it would refuse them."""
+        q = four_floats(inputs_rad, "pulses_of() takes 4 input angles")
+        cal = self._s.cal
+        if q is None or cal is None:
+            return None
+        return cal.clamp_us(cal.pulses_of(q)[0])[0]
 
     def command_pulses_us(self, pulses_us: Sequence[float] | npt.ArrayLike) -> bool:
         """Set the newest target directly in µs (channels 1..4), still clamped; returns at once."""

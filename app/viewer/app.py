@@ -62,7 +62,8 @@ class LegApp:
         server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
         )
-        server.gui.set_panel_label(f"antleg · {leg.spec.name}")
+        label = f"antleg · {leg.spec.name}"
+        server.gui.set_panel_label(label)
         reach_mm = (leg.femur + leg.tibia) * MM
         self.scene = LegScene(
             server,
@@ -100,7 +101,7 @@ class LegApp:
         self.view.watch(self.workspace)
         self.demos = DemoPanel(server, self.controller, model=model)
         self.hardware = HardwarePanel(
-            server, self.controller, on_leg_changed=self._leg_changed, bridge=bridge
+            server, self.controller, on_leg_changed=self._leg_changed, bridge=bridge, panel_label=label
         )
         # During a drag the leg and the foot fields answer every event; the other numbers
         # follow 50 ms later, 20 times a second (app/viewer/pacing.py says why).

@@ -66,7 +66,8 @@ class HexapodApp:
         server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
         )
-        server.gui.set_panel_label(f"antleg · {robot.name}")
+        label = f"antleg · {robot.name}"
+        server.gui.set_panel_label(label)
         radius_mm = float(np.max(np.linalg.norm(robot.mount_position[:, :2], axis=1))) * MM
         height_mm = robot.height * MM
         server.initial_camera.look_at = (0.0, 0.0, 0.5 * height_mm)
@@ -87,7 +88,12 @@ class HexapodApp:
         self.pose = PosePanel(server, self.controller)
         self.plots = PlotPanel(server, robot.names)
         self.hardware = HexHardwarePanel(
-            server, robot, self.controller, rate_hz=rate_hz, board_observers=board_observers
+            server,
+            robot,
+            self.controller,
+            rate_hz=rate_hz,
+            board_observers=board_observers,
+            panel_label=label,
         )
         # Physics: while on, its own clock draws the simulated robot (see `_show`).
         self.physics = PhysicsView(

@@ -45,7 +45,7 @@ class HexFrame:
 
     seq: int
     source: str
-    """What caused it: `tick`, `pose`, `gait`, `velocity`, `start`, `stop`, `reset`."""
+    """What caused it: `tick`, `pose`, `gait`, `velocity`, `start`, `stop`, `reset`, `estop`."""
     walking: bool
     tick: Tick
     """The walker's last good tick: body pose, feet, contact, inputs, stability."""
@@ -281,6 +281,20 @@ class HexapodController:
             if not self._walking and not _still(self._command):
                 return self.start()
             return self._frame
+
+    def emergency_stop(self, why: str) -> HexFrame:
+        """Stop the walk where it is, at once (E-STOP, a board that stopped): no slowing down and no
+        landing, so the drawn robot stands still as the servos went off; `why` is shown as the
+        refusal. Start walks again from there, as after a refused tick."""
+        with self.lock:
+            if self._next_gait is not None:
+                self._gait, self._next_gait = self._next_gait, None
+            self._resume = False
+            if not self._walking:
+                return self._frame
+            self._walking = self._stopping = self._landing = False
+            self._refusal = why
+            return self._publish(dataclasses.replace(self._frame.tick, velocity=Velocity()), source="estop")
 
     def halt(self) -> HexFrame:
         """Stop the walk and zero the command (the keyboard's stop key)."""

@@ -6,6 +6,11 @@ ARM in one pass, no target until all report armed); mirror; one status row per l
 Disarm sit above every folder (`SafetyBar`), Escape is E-STOP, and whatever stops one board
 stops them all. Arm switches every output on at the pose shown at that moment and holds it;
 only with "mirror to boards" on do the servos follow the walk. Mirroring starts off.
+
+E-STOP, or any board that stops (a FAULT of the body, a board's own E-STOP), also stops the
+walk where it is (the drawn robot stands still) and turns mirroring off on every page; arming
+again holds the pose, and mirroring is its own tick, which first says how far the servos will
+move to the pose shown and at which slew.
 """
 
 from __future__ import annotations
@@ -24,13 +29,14 @@ from app.hardware.ports import check_port
 from app.hardware.sharedport import offset_leg
 from app.hexapod.robot import Robot
 from app.viewer.hexapod.controller import HexapodController, HexFrame
-from app.viewer.panels.hardware import notify, outputs_text
+from app.viewer.panels.hardware import channel_moves, move_words, notify, outputs_text
 from app.viewer.panels.safety import SafetyBar
 
 __all__ = ["ARM_HINT", "HexHardwarePanel"]
 
 ARM_HINT = "every board armed together, outputs on at the pose shown now and held; mirror to follow the walk"
 _COLOURS = {"ARMED": "#1f8a4c", "ESTOP": "#c62828", "FAULT": "#c62828"}
+_STOPPED = ("ESTOP", "FAULT")
 
 
 class HexHardwarePanel:
@@ -45,8 +51,11 @@ class HexHardwarePanel:
         rate_hz: float = 50.0,
         status_hz: float = 5.0,
         board_observers: Sequence[BoardObserver | None] | None = None,
+        panel_label: str = "antleg",
     ) -> None:
         self._controller = controller
+        self._names = robot.names
+        self._seen_state = ""
         spec = robot.spec
         self.protocol = spec.boards.protocol
         if self.protocol == "native":
@@ -58,7 +67,9 @@ class HexHardwarePanel:
         )
         self.group = BoardGroup(legs, names=robot.names, rate_hz=rate_hz, observers=board_observers)
         gui = server.gui
-        self.safety = SafetyBar(server, on_estop=self._estop, on_disarm=self._disarm, what="every board")
+        self.safety = SafetyBar(
+            server, on_estop=self._estop, on_disarm=self._disarm, what="every board", panel_label=panel_label
+        )
         with gui.add_folder("Hardware", expand_by_default=False):
             self.status = gui.add_html(self._status_html(self.group.status()))
             if self.protocol == "native":
@@ -78,6 +89,7 @@ class HexHardwarePanel:
             self.mirror = gui.add_checkbox(
                 "mirror to boards", False, hint="send every tick of the walk (after Arm)"
             )
+            self.mirror_note = gui.add_markdown("", visible=False)
 
         @self.link.on_click
         def _(event: viser.GuiEvent) -> None:
@@ -85,6 +97,7 @@ class HexHardwarePanel:
                 self._connect(event.client)
             else:
                 self.group.disconnect()
+                self.safety.show_stopped(None)  # no board: nothing left to arm
             self._refresh()
 
         @self.arm.on_click
@@ -93,12 +106,31 @@ class HexHardwarePanel:
                 self.group.arm(self._controller.frame.tick.solution.inputs)
             except HardwareError as exc:
                 notify(event.client, "Cannot arm", str(exc))
+            else:
+                self.safety.show_stopped(None)
             self._refresh()
 
         @self.mirror.on_update
-        def _(_: viser.GuiEvent) -> None:
-            if self.mirror.value:
-                self.group.command(self._controller.frame.tick.solution.inputs)
+        def _(event: viser.GuiEvent) -> None:
+            if not self.mirror.value:
+                self.mirror_note.visible = False
+                return
+            inputs = self._controller.frame.tick.solution.inputs
+            st = self.group.status()
+            if st.state == "ARMED":
+                # Say it first: the servos leave the pose they hold for the one shown.
+                moves: dict[str, float] = {}
+                for name, board, bridge, row in zip(
+                    self._names, st.boards, self.group.bridges, inputs, strict=True
+                ):
+                    moves.update(
+                        channel_moves(board.applied_pulses_us, bridge.pulses_of(row), prefix=f"{name} ")
+                    )
+                words = move_words(moves, min(b.slew_us_per_s for b in self.group.bridges))
+                self.mirror_note.content = f"**Mirror on:** {html.escape(words)}"
+                self.mirror_note.visible = True
+                notify(event.client, "Mirror on", words, color="orange")
+            self.group.command(inputs)
 
         self._stop = threading.Event()
         self._thread = threading.Thread(
@@ -136,7 +168,16 @@ class HexHardwarePanel:
 
     def _estop(self) -> None:
         self.group.estop()
+        self._seen_state = "ESTOP"  # stopped here: the status refresh need not say it again
+        self._stop_all("E-STOP: the walk stopped where it was")
         self._refresh()
+
+    def _stop_all(self, why: str) -> None:
+        # Whatever stops the boards stops the walk and the drawn robot, and ends mirroring:
+        # arming again must not resume following by itself.
+        self.mirror.value = False
+        self.mirror_note.visible = False
+        self._controller.emergency_stop(why)
 
     def _disarm(self) -> None:
         self.group.disarm()
@@ -158,9 +199,16 @@ class HexHardwarePanel:
         return "".join(rows)
 
     def _refresh(self) -> None:
+        st = self.group.status()
+        if st.state in _STOPPED and self._seen_state not in _STOPPED:
+            # A board stopped (the group E-STOPs them all): the walk, mirroring and every page too.
+            why = f"FAULT: {st.fault}" if st.state == "FAULT" else "a board is E-STOPPED"
+            self._stop_all(f"stopped: {why}")
+            self.safety.show_stopped(why + ("; Disconnect and Connect first" if st.state == "FAULT" else ""))
+        self._seen_state = st.state
         # Only a change goes to the page: an unchanged status must not re-render the folder
         # under a port being typed.
-        html_now = self._status_html(self.group.status())
+        html_now = self._status_html(st)
         if html_now != self.status.content:
             self.status.content = html_now
 

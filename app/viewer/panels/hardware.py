@@ -4,12 +4,16 @@ The bridge does the safety work (clamp, slew, arm, latching E-STOP, reconnect); 
 only wires widgets to it and refreshes the status line on its own fixed-rate thread. E-STOP and
 Disarm sit above every folder (`SafetyBar`), Escape is E-STOP. Arm switches the outputs on at
 the pose shown at that moment and holds it; only with "mirror to board" on do the servos follow
-what the app shows afterwards. Mirroring starts off.
+what the app shows afterwards. Mirroring starts off, and E-STOP or a board that stops (its own
+E-STOP, a FAULT) turns it off on every page: arming again holds the pose, and mirroring needs
+its own tick. Ticking it while armed first says how far the servos will move to the pose shown
+and at which slew (the bridge's), then moves them there at that slew.
 """
 
 from __future__ import annotations
 
 import html
+import math
 import os
 import shutil
 import tempfile
@@ -31,9 +35,12 @@ __all__ = [
     "ESTOP_HOTKEY",
     "HardwarePanel",
     "calibrated_leg_text",
+    "channel_moves",
+    "move_words",
     "notify",
     "read_only_reason",
     "status_line",
+    "stopped_words",
 ]
 
 _TYPED = "(typed path or URL below)"
@@ -53,14 +60,16 @@ class HardwarePanel:
         on_leg_changed: Callable[[Leg], None],
         bridge: Bridge | None = None,
         status_hz: float = 5.0,
+        panel_label: str = "antleg",
     ) -> None:
         self._server = server
         self._controller = controller
         self._on_leg_changed = on_leg_changed
         self.bridge = Bridge(controller.leg) if bridge is None else bridge
         gui = server.gui
-        self.safety = SafetyBar(server, on_estop=self._estop, on_disarm=self._disarm)
+        self.safety = SafetyBar(server, on_estop=self._estop, on_disarm=self._disarm, panel_label=panel_label)
         self.estop = self.safety.estop
+        self._seen_state = ""
         with gui.add_folder("Hardware", expand_by_default=False):
             self.status = gui.add_html(_status_html(self.bridge.status()))
             self.port = gui.add_dropdown("port", self._port_options(), initial_value=_TYPED)
@@ -78,6 +87,7 @@ class HardwarePanel:
             self.mirror = gui.add_checkbox(
                 "mirror to board", False, hint="send every pose to the board (after Arm)"
             )
+            self.mirror_note = gui.add_markdown("", visible=False)
             with gui.add_folder("Calibration", expand_by_default=False):
                 self.trims = []
                 self.directions = []
@@ -105,10 +115,21 @@ class HardwarePanel:
         self.estop_command = self.safety.command
 
         @self.mirror.on_update
-        def _(_: viser.GuiEvent) -> None:
-            if self.mirror.value:
-                # From where the leg is now, not from the last pose before mirroring was off.
-                self.bridge.command(self._controller.pose.inputs)
+        def _(event: viser.GuiEvent) -> None:
+            if not self.mirror.value:
+                self.mirror_note.visible = False
+                return
+            inputs = self._controller.pose.inputs
+            st = self.bridge.status()
+            if st.armed and st.outputs_on:
+                # Say it first: the servos leave the pose they hold for the one shown.
+                moves = channel_moves(st.applied_pulses_us, self.bridge.pulses_of(inputs))
+                words = move_words(moves, self.bridge.slew_us_per_s)
+                self.mirror_note.content = f"**Mirror on:** {html.escape(words)}"
+                self.mirror_note.visible = True
+                notify(event.client, "Mirror on", words, color="orange")
+            # From where the leg is now, not from the last pose before mirroring was off.
+            self.bridge.command(inputs)
 
         @self.refresh.on_click
         def _(_: viser.GuiEvent) -> None:
@@ -120,6 +141,7 @@ class HardwarePanel:
                 self._connect(event.client)
             else:
                 self.bridge.disconnect()
+                self.safety.show_stopped(None)  # no board: nothing left to arm
             self._refresh_status()
 
         @self.arm.on_click
@@ -130,6 +152,8 @@ class HardwarePanel:
                 self.bridge.command(self._controller.pose.inputs)
             except HardwareError as exc:
                 notify(event.client, "Cannot arm", str(exc))
+            else:
+                self.safety.show_stopped(None)
             self._refresh_status()
 
         @self.save.on_click
@@ -182,7 +206,14 @@ class HardwarePanel:
 
     def _estop(self) -> None:
         self.bridge.estop(by="the browser's E-STOP button")
+        self._seen_state = "ESTOP"  # stopped here: the status refresh need not say it again
+        self._mirror_off()
         self._refresh_status()
+
+    def _mirror_off(self) -> None:
+        # Arming again must not resume following by itself: mirroring is its own step.
+        self.mirror.value = False
+        self.mirror_note.visible = False
 
     def _disarm(self) -> None:
         self.bridge.disarm()
@@ -225,8 +256,15 @@ class HardwarePanel:
         client.send_file_download(name, text.encode("utf-8"), save_immediately=True)
 
     def _refresh_status(self) -> None:
+        st = self.bridge.status()
+        stopped = st.state in _STOPPED
+        if stopped and self._seen_state not in _STOPPED:
+            # The board stopped by itself, or a FAULT: every page shows it and mirroring ends.
+            self._mirror_off()
+            self.safety.show_stopped(stopped_words(st))
+        self._seen_state = st.state
         # Only a change goes to the page (an unchanged status must not re-render the folder).
-        html_now = _status_html(self.bridge.status())
+        html_now = _status_html(st)
         if html_now != self.status.content:
             self.status.content = html_now
 
@@ -295,6 +333,49 @@ def outputs_text(st: BridgeStatus) -> str:
     return "µs " + " ".join("off" if p == 0 else f"{p:.0f}" for p in applied)
 
 
+_STOPPED = ("ESTOP", "FAULT")
+
+
+def stopped_words(st: BridgeStatus) -> str:
+    """The stopped state's second line: what stopped the board."""
+    if st.state == "FAULT":
+        return f"FAULT: {st.fault}; Disconnect and Connect first"
+    return "the board is E-STOPPED"
+
+
+def channel_moves(
+    from_us: tuple[float, ...] | None, to_us: tuple[float, ...] | None, *, prefix: str = ""
+) -> dict[str, float]:
+    """How far each driven channel moves from `from_us` to `to_us` (µs), named `ch1`... after `prefix`."""
+    if from_us is None or to_us is None:
+        return {}
+    # 0 µs is an output off: it has no position to move from.
+    return {
+        f"{prefix}ch{i + 1}": abs(b - a)
+        for i, (a, b) in enumerate(zip(from_us, to_us, strict=False))
+        if a > 0
+    }
+
+
+def move_words(moves: dict[str, float], slew_us_per_s: float) -> str:
+    """What mirroring on does to servos that hold a pose: which channels move how far, at which slew.
+
+    Example:
+        >>> move_words({"ch1": 235.0, "ch2": 0.0, "ch3": 235.0, "ch4": 0.2}, 4000.0)[-56:]
+        'slew of 4000 µs/s: up to 235 µs (ch1, ch3), about 0.06 s'
+    """
+    far = max(moves.values(), default=0.0)
+    if far < 1.0:
+        return "the servos hold the pose shown (no move)"
+    channels = ", ".join(name for name, m in moves.items() if m >= 1.0)
+    if slew_us_per_s <= 0 or not math.isfinite(slew_us_per_s):
+        return f"the servos move to the pose shown at once (no slew limit): up to {far:.0f} µs ({channels})"
+    return (
+        f"the servos move to the pose shown at the bridge's slew of {slew_us_per_s:.0f} µs/s: "
+        f"up to {far:.0f} µs ({channels}), about {far / slew_us_per_s:.2f} s"
+    )
+
+
 _COLOURS = {"ACTIVE": "#1f8a4c", "ESTOP": "#c62828", "FAULT": "#c62828", "RECONNECTING": "#e65100"}
 
 
@@ -311,7 +392,7 @@ def _status_html(st: BridgeStatus) -> str:
     return "".join(rows)
 
 
-def notify(client: viser.ClientHandle | None, title: str, body: str) -> None:
+def notify(client: viser.ClientHandle | None, title: str, body: str, *, color: str = "red") -> None:
     # Notifications are per client in viser: the one who clicked sees why.
     if client is not None:
-        client.add_notification(title, body, color="red", auto_close_seconds=8.0)
+        client.add_notification(title, body, color=color, auto_close_seconds=8.0)  # type: ignore[arg-type]

@@ -1,0 +1,232 @@
+"""E-STOP in the real browser: always on screen, taken at once, shown at once, mirroring off after it.
+
+The leg app drives a simulated native board on a real pty. E-STOP is looked for after what moves
+a panel (a folder opened, a field typed in, the panel scrolled to its end, the phone's panel
+collapsed) at 1280×800 and 390×844, and must be on screen and the element under its own centre.
+Clicked, the server takes it and every page shows the stopped state; the time from the page's
+click to the server's callback and to the red banner is measured in the page's and the
+server's clocks (the same machine's), a median over a few clicks. After it mirroring is off,
+and Arm alone holds the pose; mirroring on while armed first says how far and how fast the
+servos move, and they move there at the bridge's slew.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pages import close_notifications, open_app, wait_until
+
+from app.boards.simboard import SimBoard
+from app.kinematics import Leg
+from app.viewer.panels.safety import ESTOPPED
+from app.viewer.serve import start
+
+pytestmark = pytest.mark.browser
+OUT = Path(__file__).resolve().parents[2] / "out"
+LATENCY_S = 0.3
+"""The issue's bound from the click to the server taking it, and to the page showing it."""
+
+# A pointerdown listener in the capture phase records when the page dispatched the click, and a
+# per-frame check when the stopped banner first appeared (both on the page's Date clock).
+_WATCH = """() => {
+  window.__estop = {down: [], shown: []};
+  document.addEventListener('pointerdown', () => window.__estop.down.push(Date.now()), true);
+  let was = false;
+  const look = () => {
+    const now = document.querySelector('.antleg-stopped') !== null;
+    if (now && !was) window.__estop.shown.push(Date.now());
+    was = now;
+    requestAnimationFrame(look);
+  };
+  requestAnimationFrame(look);
+}"""
+
+
+@pytest.fixture(scope="module")
+def board() -> Iterator[tuple[SimBoard, str]]:
+    sim = SimBoard(protocol="native")
+    path = sim.start()
+    yield sim, path
+    sim.stop()
+
+
+@pytest.fixture(scope="module")
+def app(board) -> Iterator[object]:
+    _, path = board
+    leg_app = start(Leg(), host="127.0.0.1", port=0, serial=path, protocol="native", compute_workspace=False)
+    yield leg_app
+    leg_app.close()
+
+
+def _estop(page, app):
+    # By its DOM id (its handle's uuid): a collapsed bottom sheet marks its content aria-hidden,
+    # so a role query no longer finds the button although it is on screen and takes clicks.
+    return page.locator(f'[id="{app.hardware.estop._impl.uuid}"]')
+
+
+def _on_screen(page, app, width: int, height: int, what: str) -> dict:
+    """E-STOP wholly inside the viewport, and the element under its centre is E-STOP itself."""
+    box = _estop(page, app).bounding_box(timeout=20_000)
+    assert box is not None, f"E-STOP is not in the page {what}"
+    assert box["x"] >= 0 and box["x"] + box["width"] <= width, f"E-STOP off screen {what}: {box}"
+    assert box["y"] >= 0 and box["y"] + box["height"] <= height, f"E-STOP off screen {what}: {box}"
+    assert box["width"] >= 40 and box["height"] >= 30, f"E-STOP too small to hit {what}: {box}"
+    ours = page.evaluate(
+        """([id, x, y]) => {
+          const e = document.elementFromPoint(x, y);
+          return !!e && !!e.closest(`[id="${id}"]`);
+        }""",
+        [app.hardware.estop._impl.uuid, box["x"] + box["width"] / 2, box["y"] + box["height"] / 2],
+    )
+    assert ours, f"something covers E-STOP {what}"
+    return box
+
+
+def _scroll_panel_to_end(page) -> None:
+    page.evaluate(
+        """() => document.querySelectorAll('.mantine-ScrollArea-viewport').forEach(v => v.scrollTop = 1e6)"""
+    )
+
+
+@pytest.mark.parametrize("size", [(1280, 800), (390, 844)], ids=["1280x800", "390x844"])
+def test_estop_is_on_screen_whatever_the_panel_does(browser, app, size):
+    width, height = size
+    page = browser.new_page()
+    try:
+        page.set_viewport_size({"width": width, "height": height})
+        open_app(page, app.server.url())
+        _on_screen(page, app, width, height, "on opening")  # even under the software-WebGL notification
+        close_notifications(page)
+        page.get_by_text("Hardware", exact=True).click()
+        page.get_by_role("button", name="Refresh ports").wait_for(timeout=20_000)
+        _on_screen(page, app, width, height, "with the Hardware folder open")
+        label = page.locator("label", has_text="path").first
+        field = label.locator("xpath=ancestor::div[.//input][1]").locator("input").first
+        field.click()
+        field.press("End")
+        page.keyboard.type("0")
+        _on_screen(page, app, width, height, "while a field is typed in")
+        field.press("Backspace")
+        _scroll_panel_to_end(page)
+        time.sleep(0.3)
+        _on_screen(page, app, width, height, "with the panel scrolled to its end")
+        page.screenshot(path=str(OUT / f"estop-{width}x{height}.png"))
+        if width < 800:
+            # The bottom sheet's title bar does not fold it (a folded sheet is inert, E-STOP with it).
+            title = page.get_by_text("antleg ·").first
+            title.scroll_into_view_if_needed()
+            bar = title.bounding_box()
+            page.mouse.click(bar["x"] + bar["width"] / 2, bar["y"] + bar["height"] / 2)
+            time.sleep(1.0)
+            assert page.get_by_role("button", name="Disarm").is_visible()
+            box = _on_screen(page, app, width, height, "after a tap on the panel's title bar")
+            taken = len(app.hardware.safety.taken)
+            page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+            wait_until(lambda: len(app.hardware.safety.taken) > taken)
+    finally:
+        page.close()
+
+
+def _arm(page, app, sim) -> None:
+    page.get_by_role("button", name="Arm", exact=True).click()
+    sim.wait_for(lambda s: s.state == "ACTIVE", timeout=15)
+    wait_until(lambda: app.hardware.safety.stopped is None)
+
+
+def test_estop_is_taken_and_shown_at_once_and_mirroring_stays_off(browser, app, board):
+    sim, _ = board
+    page = browser.new_page()
+    try:
+        page.set_viewport_size({"width": 1280, "height": 800})
+        open_app(page, app.server.url())
+        close_notifications(page)
+        page.evaluate(_WATCH)
+        page.get_by_text("Hardware", exact=True).click()
+        page.get_by_text("mirror to board").wait_for(timeout=20_000)
+        to_server, to_page = [], []
+        for _ in range(5):
+            _arm(page, app, sim)
+            page.get_by_text("mirror to board").click()
+            wait_until(lambda: app.hardware.mirror.value is True)
+            app.controller.jog(1, 0.1)  # mirrored: the board follows
+            goal = app.leg.pulses_us(app.controller.pose.inputs)[0]
+            sim.wait_for(lambda s, g=goal: abs(s.applied_us[0] - g) < 1)
+            taken = len(app.hardware.safety.taken)
+            shown = page.evaluate("() => window.__estop.shown.length")
+            box = _estop(page, app).bounding_box()
+            page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+            wait_until(lambda n=taken: len(app.hardware.safety.taken) > n)
+            wait_until(lambda n=shown: page.evaluate("() => window.__estop.shown.length") > n)
+            marks = page.evaluate("() => window.__estop")
+            down = marks["down"][-1] / 1e3
+            to_server.append(app.hardware.safety.taken[-1] - down)
+            to_page.append(marks["shown"][-1] / 1e3 - down)
+            state = sim.wait_for(lambda s: s.state == "ESTOP", timeout=10)
+            assert not any(state.applied_us)
+            # Every page: the banner, the panel's title, and the mirror box unticked.
+            assert ESTOPPED in page.inner_text("body")
+            box_id = app.hardware.mirror._impl.uuid
+            wait_until(lambda i=box_id: not page.locator(f'[id="{i}"]').is_checked())
+            assert app.hardware.mirror.value is False
+            app.controller.jog(1, -0.1)
+        page.screenshot(path=str(OUT / "estop-stopped.png"))
+        print(f"click → server median {statistics.median(to_server) * 1e3:.0f} ms {to_server}")
+        print(f"click → page shows it median {statistics.median(to_page) * 1e3:.0f} ms {to_page}")
+        assert statistics.median(to_server) < LATENCY_S, to_server
+        assert statistics.median(to_page) < LATENCY_S, to_page
+        # Arm alone holds the pose: the servos no longer follow the app until mirror is ticked.
+        _arm(page, app, sim)
+        wait_until(lambda: ESTOPPED not in page.inner_text("body"))
+        held = sim.snapshot().applied_us
+        app.controller.jog(2, 0.15)
+        time.sleep(0.5)
+        assert sim.snapshot().applied_us == held
+        assert app.hardware.mirror.value is False
+        page.get_by_role("button", name="Disarm").click()
+        sim.wait_for(lambda s: not any(s.applied_us), timeout=10)
+    finally:
+        app.controller.home()
+        page.close()
+
+
+def test_mirroring_on_while_armed_says_so_then_moves_at_the_slew(browser, app, board):
+    sim, _ = board
+    page = browser.new_page()
+    try:
+        page.set_viewport_size({"width": 1280, "height": 800})
+        open_app(page, app.server.url())
+        close_notifications(page)
+        page.get_by_text("Hardware", exact=True).click()
+        page.get_by_text("mirror to board").wait_for(timeout=20_000)
+        if app.hardware.mirror.value:
+            page.get_by_text("mirror to board").click()
+        _arm(page, app, sim)
+        held = np.array(sim.snapshot().applied_us)
+        # The pose shown leaves the one held: ch1 and ch3 about 235 µs away.
+        app.controller.jog(1, 0.4)
+        app.controller.jog(3, -0.4)
+        goal = app.leg.pulses_us(app.controller.pose.inputs)
+        far = float(np.max(np.abs(goal - held)))
+        assert far > 150.0
+        frames = len(sim.frame_log)
+        page.get_by_text("mirror to board").click()
+        note = page.locator("p", has_text="Mirror on:").first
+        note.wait_for(timeout=15_000)
+        text = note.inner_text()
+        assert f"{app.hardware.bridge.slew_us_per_s:.0f} µs/s" in text and f"{far:.0f} µs" in text
+        assert "ch1" in text and "ch3" in text and "ch2" not in text
+        sim.wait_for(lambda s: np.allclose(s.applied_us, goal, atol=0.5), timeout=15)
+        applied = np.array(list(sim.frame_log)[frames - 1 :])
+        steps = np.abs(np.diff(applied, axis=0)).max()
+        # One 20 ms PWM frame moves no channel more than the bridge's slew allows (quarter-µs rounding).
+        assert steps <= app.hardware.bridge.slew_us_per_s * 0.020 + 0.5, steps
+        page.get_by_role("button", name="Disarm").click()
+        sim.wait_for(lambda s: not any(s.applied_us), timeout=10)
+    finally:
+        app.controller.home()
+        page.close()
