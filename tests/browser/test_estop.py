@@ -22,7 +22,9 @@ import pytest
 from pages import close_notifications, open_app, wait_until
 
 from app.boards.simboard import SimBoard
+from app.hexapod.robot import Robot
 from app.kinematics import Leg
+from app.viewer.hexapod import start as start_hexapod
 from app.viewer.panels.safety import ESTOPPED
 from app.viewer.serve import start
 
@@ -230,3 +232,72 @@ def test_mirroring_on_while_armed_says_so_then_moves_at_the_slew(browser, app, b
     finally:
         app.controller.home()
         page.close()
+
+
+def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_robot(browser):
+    boards = [SimBoard("native") for _ in range(6)]
+    paths = [b.start() for b in boards]
+    hex_app = start_hexapod(Robot.default(), host="127.0.0.1", port=0, rate_hz=25.0)
+    page = browser.new_page()
+    try:
+        page.set_viewport_size({"width": 1280, "height": 800})
+        page.goto(hex_app.server.url())
+        page.get_by_text("static stability margin").wait_for(timeout=60_000)
+        close_notifications(page)
+        page.evaluate(_WATCH)
+        panel, safety = hex_app.hardware, hex_app.hardware.safety
+        panel.group.connect(paths)
+        wait_until(lambda: panel.group.status().state == "DISARMED", timeout=20)
+        to_server = []
+        for k in range(3):
+            panel.group.arm(hex_app.controller.frame.tick.solution.inputs)
+            safety.show_stopped(None)
+            panel.mirror.value = True
+            hex_app.controller.start()
+            wait_until(lambda: hex_app.controller.frame.walking)
+            time.sleep(1.0)
+            if k == 2:
+                # A board that stops by itself stops the body, the walk and the mirroring too.
+                boards[0].stall()
+                wait_until(lambda: panel.group.status().state == "FAULT", timeout=10)
+                wait_until(lambda: not hex_app.controller.frame.walking, timeout=5)
+                assert panel.mirror.value is False and safety.stopped is not None
+                boards[0].resume()
+                hex_app.controller.start()
+                wait_until(lambda: hex_app.controller.frame.walking)
+                time.sleep(0.5)
+            taken = len(safety.taken)
+            box = page.locator(f'[id="{panel.safety.estop._impl.uuid}"]').bounding_box()
+            page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+            wait_until(lambda n=taken: len(safety.taken) > n, timeout=30)
+            down = page.evaluate("() => window.__estop.down")[-1] / 1e3
+            to_server.append(safety.taken[-1] - down)
+            assert not hex_app.controller.frame.walking  # the walker stopped with the boards
+            frame = hex_app.controller.frame
+            assert frame.source == "estop" or "stopped" in frame.refusal, frame.source
+            for b in boards[:1] if k == 2 else boards:
+                b.wait_for(lambda s: not any(s.applied_us), 10.0)
+            assert panel.mirror.value is False
+            # The drawn robot stands still: the page's body node no longer moves.
+            still = page.evaluate(
+                "() => window.__viserMutable.nodeRefFromName['/world/hexapod/body'].position.toArray()"
+            )
+            time.sleep(0.8)
+            assert (
+                page.evaluate(
+                    "() => window.__viserMutable.nodeRefFromName['/world/hexapod/body'].position.toArray()"
+                )
+                == still
+            )
+            if k == 2:
+                panel.group.disconnect()
+                panel.group.connect(paths)
+                wait_until(lambda: panel.group.status().state == "DISARMED", timeout=20)
+        page.screenshot(path=str(OUT / "estop-hexapod.png"))
+        print(f"hexapod: click → server median {statistics.median(to_server) * 1e3:.0f} ms {to_server}")
+        assert statistics.median(to_server) < LATENCY_S, to_server
+    finally:
+        page.close()
+        hex_app.close()
+        for b in boards:
+            b.stop()
