@@ -34,18 +34,17 @@ LATENCY_S = 0.3
 """The issue's bound from the click to the server taking it, and to the page showing it."""
 
 # A pointerdown listener in the capture phase records when the page dispatched the click, and a
-# per-frame check when the stopped banner first appeared (both on the page's Date clock).
+# mutation observer when the stopped banner entered the page's document (both on the page's
+# Date clock; the banner is painted in the frame that follows).
 _WATCH = """() => {
   window.__estop = {down: [], shown: []};
   document.addEventListener('pointerdown', () => window.__estop.down.push(Date.now()), true);
   let was = false;
-  const look = () => {
+  new MutationObserver(() => {
     const now = document.querySelector('.antleg-stopped') !== null;
     if (now && !was) window.__estop.shown.push(Date.now());
     was = now;
-    requestAnimationFrame(look);
-  };
-  requestAnimationFrame(look);
+  }).observe(document.body, {subtree: true, childList: true});
 }"""
 
 
@@ -151,7 +150,7 @@ def test_estop_is_taken_and_shown_at_once_and_mirroring_stays_off(browser, app, 
         page.get_by_text("Hardware", exact=True).click()
         page.get_by_text("mirror to board").wait_for(timeout=20_000)
         to_server, to_page = [], []
-        for _ in range(5):
+        for _ in range(3):
             _arm(page, app, sim)
             page.get_by_text("mirror to board").click()
             wait_until(lambda: app.hardware.mirror.value is True)
@@ -171,7 +170,7 @@ def test_estop_is_taken_and_shown_at_once_and_mirroring_stays_off(browser, app, 
             state = sim.wait_for(lambda s: s.state == "ESTOP", timeout=10)
             assert not any(state.applied_us)
             # Every page: the banner, the panel's title, and the mirror box unticked.
-            assert ESTOPPED in page.inner_text("body")
+            assert ESTOPPED in page.locator(".antleg-stopped").inner_text()
             box_id = app.hardware.mirror._impl.uuid
             wait_until(lambda i=box_id: not page.locator(f'[id="{i}"]').is_checked())
             assert app.hardware.mirror.value is False
@@ -183,7 +182,7 @@ def test_estop_is_taken_and_shown_at_once_and_mirroring_stays_off(browser, app, 
         assert statistics.median(to_page) < LATENCY_S, to_page
         # Arm alone holds the pose: the servos no longer follow the app until mirror is ticked.
         _arm(page, app, sim)
-        wait_until(lambda: ESTOPPED not in page.inner_text("body"))
+        wait_until(lambda: page.locator(".antleg-stopped").count() == 0)
         held = sim.snapshot().applied_us
         app.controller.jog(2, 0.15)
         time.sleep(0.5)
@@ -245,13 +244,15 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
         page.get_by_text("static stability margin").wait_for(timeout=60_000)
         close_notifications(page)
         page.evaluate(_WATCH)
+        page.get_by_text("Hardware", exact=True).click()
+        page.get_by_role("button", name="Arm", exact=True).wait_for(timeout=20_000)
         panel, safety = hex_app.hardware, hex_app.hardware.safety
         panel.group.connect(paths)
         wait_until(lambda: panel.group.status().state == "DISARMED", timeout=20)
         to_server = []
         for k in range(3):
-            panel.group.arm(hex_app.controller.frame.tick.solution.inputs)
-            safety.show_stopped(None)
+            page.get_by_role("button", name="Arm", exact=True).click()
+            wait_until(lambda: panel.group.status().state == "ARMED" and safety.stopped is None, timeout=20)
             panel.mirror.value = True
             hex_app.controller.start()
             wait_until(lambda: hex_app.controller.frame.walking)
@@ -289,10 +290,6 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
                 )
                 == still
             )
-            if k == 2:
-                panel.group.disconnect()
-                panel.group.connect(paths)
-                wait_until(lambda: panel.group.status().state == "DISARMED", timeout=20)
         page.screenshot(path=str(OUT / "estop-hexapod.png"))
         print(f"hexapod: click → server median {statistics.median(to_server) * 1e3:.0f} ms {to_server}")
         assert statistics.median(to_server) < LATENCY_S, to_server

@@ -107,6 +107,7 @@ class HexHardwarePanel:
             except HardwareError as exc:
                 notify(event.client, "Cannot arm", str(exc))
             else:
+                self._seen_state = ""  # whatever stops the boards next is news
                 self.safety.show_stopped(None)
             self._refresh()
 

@@ -153,6 +153,7 @@ class HardwarePanel:
             except HardwareError as exc:
                 notify(event.client, "Cannot arm", str(exc))
             else:
+                self._seen_state = ""  # whatever stops the board next is news
                 self.safety.show_stopped(None)
             self._refresh_status()
 
