@@ -94,6 +94,23 @@ def test_walks_on_the_clock_and_stops_standing(controller: HexapodController) ->
     assert controller.frame.tick.t == t  # standing: the clock no longer steps the walker
 
 
+def test_emergency_stop_halts_the_walk_where_it_is(controller: HexapodController) -> None:
+    controller.start()
+    wait(lambda: controller.frame.tick.t > 0.5, "half a second of walking")
+    before = controller.frame
+    f = controller.emergency_stop("E-STOP: the walk stopped where it was")
+    # At once: no slowing down, no landing; the body stays where the last tick put it.
+    assert not f.walking and f.source == "estop" and "E-STOP" in f.refusal
+    assert f.tick.velocity.vx == 0.0 and f.speed_text.startswith("now: 0.0 mm/s")
+    assert np.allclose(f.tick.pose.matrix(), before.tick.pose.matrix(), atol=0.02)
+    seq = controller.frame.seq
+    time.sleep(0.3)
+    assert controller.frame.seq == seq  # the clock no longer steps the walker: the robot is drawn still
+    assert controller.emergency_stop("again").seq == seq  # standing: nothing to stop
+    controller.start()  # and it walks on from there
+    wait(lambda: controller.frame.walking and controller.frame.refusal == "", "the walk to start again")
+
+
 def test_stance_feet_do_not_slip_while_walking(controller: HexapodController) -> None:
     frames = []
     controller.subscribe(lambda f: frames.append(f), replay=False)
