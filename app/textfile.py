@@ -22,6 +22,7 @@ from typing import BinaryIO
 __all__ = [
     "SpecialFileError",
     "TextFileError",
+    "file_kind",
     "open_for_writing",
     "read_bytes",
     "read_text",
@@ -52,7 +53,7 @@ def shown(path: str | os.PathLike[str]) -> str:
     return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
-def _kind(mode: int) -> str | None:
+def file_kind(mode: int) -> str | None:
     """What a non-regular file is, in words; None for a regular file."""
     if stat.S_ISREG(mode):
         return None
@@ -92,7 +93,7 @@ def read_bytes(path: str | os.PathLike[str], *, limit_bytes: int) -> bytes:
         TextFileError: missing, unreadable, not a regular file or too large.
     """
     try:
-        kind = _kind(os.stat(path).st_mode)
+        kind = file_kind(os.stat(path).st_mode)
     except OSError as exc:
         raise TextFileError(_reason(exc)) from None
     except ValueError:  # an embedded NUL byte
@@ -106,7 +107,7 @@ def read_bytes(path: str | os.PathLike[str], *, limit_bytes: int) -> bytes:
         raise TextFileError(_reason(exc)) from None
     try:
         info = os.fstat(fd)
-        kind = _kind(info.st_mode)
+        kind = file_kind(info.st_mode)
         if kind is not None:
             raise TextFileError(kind)
         if info.st_size > limit_bytes:
@@ -158,7 +159,7 @@ def open_for_writing(path: str | os.PathLike[str]) -> BinaryIO:
         OSError: it cannot be opened.
     """
     try:
-        kind = _kind(os.stat(path).st_mode)
+        kind = file_kind(os.stat(path).st_mode)
     except FileNotFoundError:
         kind = None
     if kind is not None:
@@ -168,7 +169,7 @@ def open_for_writing(path: str | os.PathLike[str]) -> BinaryIO:
         path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0), 0o666
     )
     try:
-        kind = _kind(os.fstat(fd).st_mode)
+        kind = file_kind(os.fstat(fd).st_mode)
         if kind is not None:
             raise SpecialFileError(errno.EINVAL, kind, os.fspath(path))
         os.set_blocking(fd, True)

@@ -37,7 +37,7 @@ from collections.abc import Iterable, Iterator, Mapping
 from typing import BinaryIO, TextIO
 
 from app.commands.errors import UsageError
-from app.textfile import shown
+from app.textfile import file_kind, shown
 
 __all__ = ["STDOUT", "Output", "Outputs", "Pending", "add_force_argument", "plan_outputs"]
 
@@ -79,19 +79,10 @@ class _Target:
 
 
 def _kind(mode: int) -> str | None:
-    if stat.S_ISREG(mode):
-        return None
-    if stat.S_ISDIR(mode):
-        return "is a folder, not a file"
-    for test, name in (
-        (stat.S_ISFIFO, "a FIFO"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISSOCK, "a socket"),
-    ):
-        if test(mode):
-            return f"is {name}, not a regular file (use - for standard output)"
-    return "is not a regular file"
+    """`file_kind`, with the way out for the special files a user may have meant as a pipe."""
+    why = file_kind(mode)
+    special = stat.S_ISFIFO(mode) or stat.S_ISCHR(mode) or stat.S_ISBLK(mode) or stat.S_ISSOCK(mode)
+    return f"{why} (use - for standard output)" if special else why
 
 
 def _key(path: str) -> tuple[object, ...]:
