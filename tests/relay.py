@@ -42,6 +42,7 @@ import tempfile
 import threading
 import time
 import tty
+from collections.abc import Callable
 from pathlib import Path
 
 from app.hardware import native
@@ -294,3 +295,21 @@ class FaultRelay:
                     data = self._from_board(os.read(self._board, 4096), now)
                     if data:
                         os.write(master, data)
+
+
+def after_targets(
+    relay: FaultRelay, action: Callable[[], None], *, n: int = 10, timeout_s: float = 15.0
+) -> threading.Thread:
+    """Run `action` on a thread once the host has sent the board through `relay` `n` SET_TARGETS."""
+
+    def run() -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if sum(t == native.MsgType.SET_TARGETS for _, t in relay.host_types()) >= n:
+                action()
+                return
+            time.sleep(0.005)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread

@@ -23,7 +23,7 @@ from app.cli import main
 from app.hardware import native
 from app.hexapod.robot import Robot
 from app.hexapod.robotfile import default_robot_path
-from tests.relay import FaultRelay
+from tests.relay import FaultRelay, after_targets
 
 FAULTY = 2
 """The leg whose link misbehaves."""
@@ -50,22 +50,6 @@ def six_native() -> Iterator[tuple[list[SimBoard], list[FaultRelay]]]:
             r.close()
         for b in boards:
             b.stop()
-
-
-def _inject_when_walking(relay: FaultRelay, action, *, after_targets: int = 10) -> threading.Thread:
-    """Run `action` once the relay has seen the host send `after_targets` SET_TARGETS."""
-
-    def run() -> None:
-        deadline = time.monotonic() + 10.0
-        while time.monotonic() < deadline:
-            if sum(t == native.MsgType.SET_TARGETS for _, t in relay.host_types()) >= after_targets:
-                action()
-                return
-            time.sleep(0.005)
-
-    thread = threading.Thread(target=run, daemon=True)
-    thread.start()
-    return thread
 
 
 def _assert_pulses_inside_limits(boards: list[SimBoard]) -> None:
@@ -114,7 +98,7 @@ def test_a_fault_mid_walk_stops_every_native_board(fault: str, capsys) -> None:
             else:
                 relays[FAULTY].fault(fault)
 
-        injector = _inject_when_walking(relays[FAULTY], act)
+        injector = after_targets(relays[FAULTY], act)
         ports = [a for r in relays for a in ("--serial", r.path)]
         code, out, err = _play([*ports, "--arm"], capsys)
         injector.join()
@@ -162,7 +146,7 @@ def test_a_lying_returning_or_rearming_board_stops_the_body(fault: str, capsys) 
             faulted[0] = time.monotonic()
             relay.fault(fault)
 
-        injector = _inject_when_walking(relay, act)
+        injector = after_targets(relay, act)
         ports = [a for r in relays for a in ("--serial", r.path)]
         code, out, err = _play([*ports, "--arm"], capsys)
         injector.join()

@@ -9,9 +9,7 @@ channel where one is to blame), never a "played" line, and the board E-STOPped.
 
 from __future__ import annotations
 
-import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -24,25 +22,9 @@ from app.hardware.bridge import Bridge
 from app.hardware.health import FOLLOW_TOLERANCE_US, Follow
 from app.kinematics import Leg
 from app.legfile import default_leg_path
-from tests.relay import FaultRelay
+from tests.relay import FaultRelay, after_targets
 
 PLAY = ["play", "circle-xz", "--duration", "3", "--rate", "50"]
-
-
-def _after_targets(relay: FaultRelay, action: Callable[[], None], n: int = 10) -> threading.Thread:
-    """Run `action` once the host has sent the board `n` SET_TARGETS."""
-
-    def run() -> None:
-        deadline = time.monotonic() + 15.0
-        while time.monotonic() < deadline:
-            if sum(t == native.MsgType.SET_TARGETS for _, t in relay.host_types()) >= n:
-                action()
-                return
-            time.sleep(0.005)
-
-    thread = threading.Thread(target=run, daemon=True)
-    thread.start()
-    return thread
 
 
 def _one_line(err: str) -> str:
@@ -69,7 +51,7 @@ def test_a_board_whose_outputs_stop_following_is_estopped(
     native_board: Board, lie: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
     with FaultRelay(native_board.path, stick_channel=2) as relay:
-        injector = _after_targets(relay, lambda: relay.fault(lie))
+        injector = after_targets(relay, lambda: relay.fault(lie))
         code = main([*PLAY, "--serial", relay.path, "--arm"])
         injector.join()
         out, err = capsys.readouterr()
@@ -106,7 +88,7 @@ def test_a_port_that_comes_back_is_estopped_before_anything_else(
     native_board: Board, capsys: pytest.CaptureFixture[str]
 ) -> None:
     with FaultRelay(native_board.path, away_s=0.4) as relay:
-        injector = _after_targets(relay, lambda: relay.fault("vanish"))
+        injector = after_targets(relay, lambda: relay.fault("vanish"))
         code = main([*PLAY, "--serial", relay.path, "--arm"])
         injector.join()
         out, err = capsys.readouterr()
@@ -124,7 +106,7 @@ def test_a_board_that_rearms_itself_is_stopped_again(
     native_board: Board, capsys: pytest.CaptureFixture[str]
 ) -> None:
     with FaultRelay(native_board.path) as relay:
-        injector = _after_targets(relay, lambda: relay.fault("rearm"))
+        injector = after_targets(relay, lambda: relay.fault("rearm"))
         code = main([*PLAY, "--serial", relay.path, "--arm"])
         injector.join()
         out, err = capsys.readouterr()
