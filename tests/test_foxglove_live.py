@@ -18,11 +18,13 @@ import socket
 import struct
 import subprocess
 import sys
+import threading
 import time
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
+from collections.abc import Coroutine, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 import pytest
@@ -48,6 +50,28 @@ ANTLEG = str(Path(sys.executable).with_name("antleg"))
 SUBPROTOCOL = "foxglove.websocket.v1"
 TIMEOUT = 30.0
 TELEMETRY = "/boards/leg/telemetry"
+
+T = TypeVar("T")
+
+
+def run_async(coro: Coroutine[Any, Any, T]) -> T:
+    """`asyncio.run(coro)` on a thread of its own: the suite's Playwright keeps an event loop running
+    on the main thread once a browser test has run, and asyncio.run refuses to start under it."""
+    out: dict[str, object] = {}
+
+    def main() -> None:
+        try:
+            out["value"] = asyncio.run(coro)
+        except BaseException as exc:  # handed back to the test's thread
+            out["error"] = exc
+
+    thread = threading.Thread(target=main)
+    thread.start()
+    thread.join()
+    if "error" in out:
+        raise out["error"]  # type: ignore[misc]
+    return out["value"]  # type: ignore[return-value]
+
 
 
 @dataclass
@@ -224,7 +248,7 @@ def watched(board: Board, tmp_path_factory: pytest.TempPathFactory) -> Run:
         await task
 
     try:
-        asyncio.run(both())
+        run_async(both())
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -310,7 +334,7 @@ def test_a_client_connecting_after_the_last_tick_gets_it_at_once() -> None:
         await task
 
     try:
-        asyncio.run(look())
+        run_async(look())
     finally:
         live.close()
     ((_, tick),) = client.decoded("/antleg/tick")
@@ -381,7 +405,7 @@ def test_a_client_without_the_token_or_the_protocol_is_refused(board: Board, tmp
         return out
 
     try:
-        got = asyncio.run(attempts())
+        got = run_async(attempts())
     finally:
         proc.terminate()
         finish(proc)
@@ -430,7 +454,7 @@ def test_a_slow_client_loses_messages_not_the_runs_timing(board: Board, tmp_path
         return sock
 
     try:
-        slow = never_reads(asyncio.run(channel_ids()))
+        slow = never_reads(run_async(channel_ids()))
     except BaseException:
         proc.kill()
         raise
@@ -584,7 +608,7 @@ def test_serve_streams_the_apps_pose_from_the_start() -> None:
             until.set()
             await task
 
-        asyncio.run(look())
+        run_async(look())
     finally:
         proc.terminate()
         proc.communicate(timeout=TIMEOUT)
@@ -616,7 +640,7 @@ def test_a_client_past_the_limit_is_refused_and_the_others_stay() -> None:
         return still, extra
 
     try:
-        still, extra = asyncio.run(crowd())
+        still, extra = run_async(crowd())
     finally:
         live.close()
     assert extra == "status 503"
