@@ -81,7 +81,7 @@ def test_a_tenth_of_the_torque_collapses_and_says_so(robot):
 
 
 def test_one_seed_gives_one_result_and_another_seed_another(robot):
-    a, b, c = (simulate(robot, TRIPOD, cycles=0.3, seed=s) for s in (7, 7, 8))
+    a, b, c = (simulate(robot, TRIPOD, cycles=0.5, seed=s) for s in (7, 7, 8))
     assert a.travel_m == b.travel_m and a.body_height_min_m == b.body_height_min_m
     assert all(np.array_equal(x.feet, y.feet) for x, y in zip(a.samples, b.samples, strict=True))
     assert a.travel_m != c.travel_m
