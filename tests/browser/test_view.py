@@ -91,9 +91,22 @@ def _pixels(locator) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(locator.screenshot())).convert("RGB"), dtype=np.int16)
 
 
-def _canvas(page) -> np.ndarray:
-    time.sleep(1.5)  # a few frames of the software renderer
-    return _pixels(page.locator("canvas").first)
+def _canvas(page, *, settle_s: float = 15.0) -> np.ndarray:
+    """The canvas once two shots 0.5 s apart agree (the software renderer, a camera still
+    moving or labels being placed again can take a few frames), or the last shot after `settle_s`.
+    The pointer rests in the canvas's bottom-left corner first: a hint's tooltip under it would
+    be counted as a dark shade of green."""
+    page.mouse.move(2, page.viewport_size["height"] - 2)
+    time.sleep(1.0)
+    shot = _pixels(page.locator("canvas").first)
+    deadline = time.monotonic() + settle_s
+    while time.monotonic() < deadline:
+        time.sleep(0.5)
+        again = _pixels(page.locator("canvas").first)
+        if np.array_equal(again, shot):
+            break
+        shot = again
+    return shot
 
 
 def _count(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 45) -> int:
