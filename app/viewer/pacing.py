@@ -9,6 +9,10 @@ of a continuous kind reaches these panels `period_s` after it arrived, as the ne
 stream by then: at most 1/`period_s` times a second, never more than `period_s` late, and the
 last pose of a drag is always shown. A pose of any other kind (a jog, a typed target, Home) is
 shown at once, so nothing a person types or clicks ever waits.
+
+The hexapod app paces its whole display the same way (`app.viewer.hexapod.app`): a gait tick
+is a continuous frame, so the scene and the panels follow the walk at most 1/`period_s` times
+a second, while its clock and its boards keep their own rate.
 """
 
 from __future__ import annotations
@@ -16,9 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from typing import Protocol
-
-from app.viewer.controller import Pose
+from typing import Generic, Protocol, TypeVar
 
 __all__ = ["CONTINUOUS", "PANEL_PERIOD_S", "Pacer"]
 
@@ -29,13 +31,23 @@ CONTINUOUS = frozenset({"drag"})
 """Pose sources that come as a stream (the gizmo); every other pose is shown at once."""
 
 
+class _Sourced(Protocol):
+    @property
+    def source(self) -> str: ...
+
+
+T = TypeVar("T", bound=_Sourced)
+"""What is paced: a leg's `Pose` or a hexapod's `HexFrame` (anything that names its source)."""
+
+
 class _Lock(Protocol):
     def __enter__(self) -> object: ...
     def __exit__(self, *exc: object) -> None: ...
 
 
-class Pacer:
-    """Calls `show(pose)` at once for most poses, and a period after it for a continuous one.
+class Pacer(Generic[T]):
+    """Calls `show(pose)` at once for most poses, and a period after it for a continuous one
+    (a source in `continuous`).
 
     `offer` is called under `lock` (the controller's), and the trailing pose is shown under it
     too, so panels see poses in order and never one older than what they already show.
@@ -56,24 +68,30 @@ class Pacer:
     """
 
     def __init__(
-        self, show: Callable[[Pose], None], *, lock: _Lock, period_s: float = PANEL_PERIOD_S
+        self,
+        show: Callable[[T], None],
+        *,
+        lock: _Lock,
+        period_s: float = PANEL_PERIOD_S,
+        continuous: frozenset[str] = CONTINUOUS,
     ) -> None:
         self._show = show
+        self._continuous = continuous
         self._outer = lock
         self.period_s = period_s
         """How long a continuous pose waits for newer ones before it is shown (0: at once)."""
         self._cv = threading.Condition()
-        self._pending: Pose | None = None
+        self._pending: T | None = None
         self._due = 0.0
         """When the held pose is shown: a period after the first pose the stream held."""
         self._closed = False
         self._thread = threading.Thread(target=self._run, daemon=True, name="antleg-panels")
         self._thread.start()
 
-    def offer(self, pose: Pose) -> None:
+    def offer(self, pose: T) -> None:
         """Show `pose` now, or hold it as the stream's newest (called under the lock)."""
         with self._cv:
-            if pose.source in CONTINUOUS and self.period_s > 0.0:
+            if pose.source in self._continuous and self.period_s > 0.0:
                 if self._pending is None:
                     self._due = time.monotonic() + self.period_s
                 self._pending = pose

@@ -10,6 +10,13 @@ Features:
   stability margin; plots of the margin and of each leg's stroke margin
 - a Hardware folder for the robot's boards as one body, E-STOP and Disarm above every folder
 - a Physics switch: the robot MuJoCo simulates, driven by the walker (`physics.PhysicsView`)
+
+The gait clock drives the boards on every tick, but the pages see the walk at `DISPLAY_HZ` at
+most: a tick's frame is held `DISPLAY_PERIOD_S` for newer ones (`app.viewer.pacing.Pacer`), then
+the newest is drawn in one batch. A frame of six walking legs is some 35 messages; at the gait's
+rate (~1,800 a second at 50 Hz) a software-rendered page spent seconds on each animation frame
+and took an E-STOP click that late. Every other frame (E-STOP, stop, a pose, a gait) is drawn at
+once, and drops the tick held before it.
 """
 
 from __future__ import annotations
@@ -30,10 +37,18 @@ from app.viewer.hexapod.links import LinkChain
 from app.viewer.hexapod.panels import GaitPanel, PlotPanel, PosePanel, StatusPanel
 from app.viewer.hexapod.physics import PhysicsView
 from app.viewer.hexapod.scene import HexapodScene, ScenePose
+from app.viewer.pacing import Pacer
 from app.viewer.panels.view import lens, set_camera
 from app.viewer.scene import MM
 
-__all__ = ["HexapodApp", "mount_matrices"]
+__all__ = ["DISPLAY_HZ", "DISPLAY_PERIOD_S", "HexapodApp", "mount_matrices"]
+
+DISPLAY_PERIOD_S = 0.05
+"""How long a gait tick's frame waits for newer ones before the pages see it."""
+DISPLAY_HZ = 1.0 / DISPLAY_PERIOD_S
+"""The most frames a second the pages are sent while the robot walks (the gait clock runs faster)."""
+TICK_SOURCES = frozenset({"tick"})
+"""The frames that come as a stream: the gait clock's."""
 
 
 def mount_matrices(robot: Robot) -> np.ndarray:
@@ -103,6 +118,9 @@ class HexapodApp:
             server, robot, self.controller, self.scene, self.scene_pose, rate_hz=rate_hz
         )
         self._stop = threading.Event()
+        self.display = Pacer(
+            self._draw, lock=self.controller.lock, period_s=DISPLAY_PERIOD_S, continuous=TICK_SOURCES
+        )
         self.controller.subscribe(self._show)
         server.on_client_connect(self._tab_opened)
 
@@ -143,7 +161,14 @@ class HexapodApp:
         )
 
     def _show(self, frame: HexFrame) -> None:
-        # Under the controller's lock: every client sees the same sequence of frames.
+        # Under the controller's lock. The boards take every frame, at the gait's own rate; the
+        # pages a tick's frame a display period later, as the newest by then.
+        self.display.offer(frame)
+        self.plots.show(frame)
+        self.hardware.show(frame)
+
+    def _draw(self, frame: HexFrame) -> None:
+        # Under the controller's lock too: every client sees the same sequence of frames.
         pose = self.scene_pose(frame)
         with self.server.atomic():
             if not self.physics.active:  # physics: the simulated robot is drawn instead
@@ -151,9 +176,6 @@ class HexapodApp:
             self.status.show(frame)
             self.gait.show(frame)
             self.pose.show(frame)
-        self.plots.show(frame)
-        # Last, outside the GUI batch: the group only takes the newest command and returns.
-        self.hardware.show(frame)
 
     def wait(self) -> None:
         """Serve until interrupted (Ctrl-C) or `stop()`."""
@@ -167,6 +189,7 @@ class HexapodApp:
         """Stop the gait clock, the physics, the plot thread and the server."""
         self.physics.close()
         self.controller.close()
+        self.display.close()
         self.plots.close()
         self.hardware.close()
         self.server.stop()
