@@ -27,7 +27,7 @@ from app.hexapod.robot import Robot
 from app.hexapod.settings import apply_settings
 from app.model import resolve_urdf
 from app.viewer.hexapod import start
-from app.viewer.hexapod.app import HexapodApp, mount_matrices
+from app.viewer.hexapod.app import DISPLAY_HZ, HexapodApp, mount_matrices
 from app.viewer.hexapod.controller import VELOCITY_LIMITS, HexapodController
 from app.viewer.hexapod.scene import MM, UNREACHABLE
 
@@ -322,6 +322,45 @@ def test_gait_change_while_walking_stops_changes_and_walks_on(robot: Robot) -> N
         assert not c.frame.walking and c.frame.tick.contact.all()
     finally:
         c.close()
+
+
+def test_the_pages_see_the_walk_at_the_display_rate_the_boards_every_tick(app: HexapodApp) -> None:
+    """A walk sent to the pages at the gait's rate (~35 messages a tick) kept a software-rendered
+    page seconds behind, E-STOP clicks with it: the pages get `DISPLAY_HZ` frames a second at
+    most, one batch each, while the boards still take every tick's frame."""
+    app.controller.reset_pose()
+    ws = app.server._websock_server
+    sent: list[object] = []
+    boards: list[str] = []
+    real_queue, real_hardware = ws.queue_message, app.hardware.show
+    ws.queue_message = lambda m: (sent.append(m), real_queue(m))[1]  # type: ignore[method-assign]
+    app.hardware.show = lambda f: (boards.append(f.source), real_hardware(f))[1]  # type: ignore[method-assign]
+    try:
+        app.controller.start()
+        wait(lambda: app.controller.clock.ticks > 5, "the walk")
+        ticks, began = app.controller.clock.ticks, time.monotonic()
+        sent.clear()
+        boards.clear()
+        time.sleep(2.0)
+        span, ticks = time.monotonic() - began, app.controller.clock.ticks - ticks
+        draws = sum(
+            getattr(m, "name", "") == "/world/hexapod/body" and type(m).__name__ == "SetPositionMessage"
+            for m in sent
+        )
+    finally:
+        ws.queue_message, app.hardware.show = real_queue, real_hardware  # type: ignore[method-assign]
+        app.controller.reset_pose()
+    rate = len(sent) / span
+    print(
+        f"walking: {ticks / span:.0f} ticks/s, {draws / span:.1f} frames/s, {rate:.0f} messages/s"
+    )
+    assert draws <= DISPLAY_HZ * span + 1, (draws, span)
+    assert draws >= 2  # and the walk is drawn
+    # The boards take every tick, at the clock's rate (one tick may fall either side of the window).
+    assert abs(boards.count("tick") - ticks) <= 1, (boards.count("tick"), ticks)
+    # The last frame is drawn: the scene ends where the controller stands.
+    f = app.controller.frame
+    assert np.allclose(app.scene.body.position, f.tick.pose.position * MM)
 
 
 def test_a_taken_port_is_one_line(capsys) -> None:
