@@ -249,7 +249,7 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
         panel, safety = hex_app.hardware, hex_app.hardware.safety
         panel.group.connect(paths)
         wait_until(lambda: panel.group.status().state == "DISARMED", timeout=20)
-        to_server = []
+        to_server, from_click = [], []
         for k in range(3):
             page.get_by_role("button", name="Arm", exact=True).click()
             wait_until(lambda: panel.group.status().state == "ARMED" and safety.stopped is None, timeout=20)
@@ -269,9 +269,13 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
                 time.sleep(0.5)
             taken = len(safety.taken)
             box = page.locator(f'[id="{panel.safety.estop._impl.uuid}"]').bounding_box()
+            # From the click sent (a page busy with its frames dispatches it late) to the server
+            # taking it, and from the page dispatching it.
+            clicked = time.time()
             page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
             wait_until(lambda n=taken: len(safety.taken) > n, timeout=30)
             down = page.evaluate("() => window.__estop.down")[-1] / 1e3
+            from_click.append(safety.taken[-1] - clicked)
             to_server.append(safety.taken[-1] - down)
             assert not hex_app.controller.frame.walking  # the walker stopped with the boards
             frame = hex_app.controller.frame
@@ -291,8 +295,12 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
                 == still
             )
         page.screenshot(path=str(OUT / "estop-hexapod.png"))
-        print(f"hexapod: click → server median {statistics.median(to_server) * 1e3:.0f} ms {to_server}")
+        print(f"hexapod: page → server median {statistics.median(to_server) * 1e3:.0f} ms {to_server}")
+        print(f"hexapod: click → server median {statistics.median(from_click) * 1e3:.0f} ms {from_click}")
         assert statistics.median(to_server) < LATENCY_S, to_server
+        # From the click sent it is the page's frame time too (software rendering of a walking
+        # robot: 0.5-1 s a frame on a loaded machine), so it is reported, not bounded here; what
+        # the server sends is bounded in tests/test_hexapod_view.py.
     finally:
         page.close()
         hex_app.close()
