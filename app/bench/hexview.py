@@ -29,7 +29,7 @@ from app.hexapod.robot import Robot
 from app.kinematics import Leg
 from app.model import resolve_urdf
 from app.viewer.hexapod import start
-from app.viewer.hexapod.app import HexapodApp, mount_matrices
+from app.viewer.hexapod.app import DISPLAY_HZ, HexapodApp, mount_matrices
 from app.viewer.hexapod.controller import HexFrame
 from app.viewer.hexapod.scene import ScenePose
 from app.viewer.scene import MM, qmul, revolute_frames, set_wxyz
@@ -196,6 +196,9 @@ def _walk(app: HexapodApp, page: Page, seconds: float) -> list[Figure]:
     early, late, slope = growth([d], times, span)
     s_early, s_late, s_slope = growth([s], times, span)
     delivered = len(d) / span
+    # The app draws a walk at DISPLAY_HZ at most (newest tick only): a page keeping up with it
+    # receives about that many, less the ticks a 50 ms wait folds into the next one.
+    wanted = 0.75 * DISPLAY_HZ
     return [
         Figure(
             "live_ticks_per_s",
@@ -210,8 +213,8 @@ def _walk(app: HexapodApp, page: Page, seconds: float) -> list[Figure]:
             "body updates delivered to the page per s",
             delivered,
             "1/s",
-            ">= 45",
-            delivered >= 45.0,
+            f">= {wanted:.0f} (drawn at {DISPLAY_HZ:.0f} Hz at most)",
+            delivered >= wanted,
         ),
         Figure("live_shown_per_s", "body updates shown per s", len(s) / span, "1/s"),
         Figure(
