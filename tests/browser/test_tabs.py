@@ -77,10 +77,13 @@ def _opacity(page, link: str) -> float | None:
 
 
 def _joint_labels_shown(page) -> bool:
+    """The tab draws its own joint labels (each tab's labels live under /labels/, placed for its camera)."""
     return page.evaluate(
-        f"""() => Object.entries({_TREE})
-            .filter(([name, n]) => name.endsWith('/joint_label') && n && n.message)
-            .every(([, n]) => n.effectiveVisibility)"""
+        f"""() => {{
+            const joints = Object.entries({_TREE}).filter(([name, n]) =>
+                name.startsWith('/labels/') && name.endsWith('/joint_label') && n && n.message);
+            return joints.length > 0 && joints.every(([, n]) => n.effectiveVisibility);
+        }}"""
     )
 
 
