@@ -128,7 +128,10 @@ def test_on_a_phone_the_leg_gizmo_and_estop_are_on_screen_and_a_touch_drag_moves
         _settled(page, app)
         estop = page.get_by_role("button", name="E-STOP").bounding_box()
         assert estop is not None and estop["y"] >= 0 and estop["y"] + estop["height"] <= 844
-        sheet_top = estop["y"]
+        # The sheet begins at its title bar, which carries the panel's label.
+        title = page.get_by_text(f"antleg · {app.controller.leg.spec.name}").first.bounding_box()
+        assert title is not None and title["y"] < 844
+        sheet_top = title["y"]
         pose = app.controller.pose
         leg = app.scene.leg_sphere(pose.inputs)[0]
         foot = np.array(pose.foot) * 1e3
