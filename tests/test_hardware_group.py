@@ -264,7 +264,10 @@ def test_no_pulse_outside_each_channels_limits(limit_rig: LimitRig, commands: li
         outside = ~((received >= lo) & (received <= hi))
         assert not outside.any(), f"a pulse outside its leg file's limits was sent; {limit_rig.why()}"
         applied = b.snapshot().applied_us
-        inside = all(leg.pulse_min_us[i] <= applied[i] <= leg.pulse_max_us[i] for i in range(4))
+        # A channel at 0 µs is off (a board whose watchdog tripped under load let go): no pulse at all.
+        inside = all(
+            applied[i] == 0.0 or leg.pulse_min_us[i] <= applied[i] <= leg.pulse_max_us[i] for i in range(4)
+        )
         assert inside, f"an applied pulse outside its limits: {applied}; {limit_rig.why()}"
     if not limit_rig.tripped:
         limit_rig.trip()  # once: the next examples must start armed again all the same
