@@ -226,6 +226,8 @@ def test_a_refused_pose_is_said_beside_its_field_and_a_stop_reads_the_walker(pag
     app.controller.reset_pose()
     note.wait_for(state="hidden", timeout=20_000)
 
+    _choose_gait(page, "tripod")  # (the gait tests before may leave the slow wave chosen)
+    _wait_until(lambda: app.controller.frame.gait.name == "tripod", what="tripod chosen")
     app.controller.set_velocity(0.045, 0.0, math.radians(5.0))
     app.controller.start()
     readout = page.get_by_text("now:").first
