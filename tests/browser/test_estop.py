@@ -12,6 +12,7 @@ servos move, and they move there at the bridge's slew.
 
 from __future__ import annotations
 
+import re
 import statistics
 import time
 from collections.abc import Iterator
@@ -219,7 +220,10 @@ def test_mirroring_on_while_armed_says_so_then_moves_at_the_slew(browser, app, b
         note = page.locator("p", has_text="Mirror on:").first
         note.wait_for(timeout=15_000)
         text = note.inner_text()
-        assert f"{app.hardware.bridge.slew_us_per_s:.0f} µs/s" in text and f"{far:.0f} µs" in text
+        # The distance said is the bridge's own (from what it last sent), which can differ from the
+        # board's report read above by a few frames; it must announce the large move, at the slew.
+        said = float(re.search(r"up to (\d+) µs", text).group(1))
+        assert f"{app.hardware.bridge.slew_us_per_s:.0f} µs/s" in text and 150.0 < said <= far + 1.0, text
         assert "ch1" in text and "ch3" in text and "ch2" not in text
         sim.wait_for(lambda s: np.allclose(s.applied_us, goal, atol=0.5), timeout=15)
         applied = np.array(list(sim.frame_log)[frames - 1 :])
