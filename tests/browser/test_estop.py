@@ -266,7 +266,7 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
                 boards[0].stall()
                 wait_until(lambda: panel.group.status().state == "FAULT", timeout=10)
                 wait_until(lambda: not hex_app.controller.frame.walking, timeout=5)
-                assert panel.mirror.value is False and safety.stopped is not None
+                wait_until(lambda: panel.mirror.value is False and safety.stopped is not None, timeout=5)
                 boards[0].resume()
                 hex_app.controller.start()
                 wait_until(lambda: hex_app.controller.frame.walking)
@@ -286,7 +286,7 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
             assert frame.source == "estop" or "stopped" in frame.refusal, frame.source
             for b in boards[:1] if k == 2 else boards:
                 b.wait_for(lambda s: not any(s.applied_us), 10.0)
-            assert panel.mirror.value is False
+            wait_until(lambda: panel.mirror.value is False, timeout=5)  # unticked by the stop's own thread
             # The drawn robot stands still: the page's body node no longer moves.
             still = page.evaluate(
                 "() => window.__viserMutable.nodeRefFromName['/world/hexapod/body'].position.toArray()"
