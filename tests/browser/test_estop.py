@@ -302,9 +302,10 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
         print(f"hexapod: page → server median {statistics.median(to_server) * 1e3:.0f} ms {to_server}")
         print(f"hexapod: click → server median {statistics.median(from_click) * 1e3:.0f} ms {from_click}")
         assert statistics.median(to_server) < LATENCY_S, to_server
-        # From the click sent it is the page's frame time too (software rendering of a walking
-        # robot: 0.5-1 s a frame on a loaded machine), so it is reported, not bounded here; what
-        # the server sends is bounded in tests/test_hexapod_view.py.
+        # From the click sent it is the page's frame time too: a page busy drawing the walk
+        # dispatches the click after the frame it is in (software rendering draws every pixel
+        # on the CPU; see app/viewer/hexapod/scene.py for what the scene leaves out for it).
+        assert statistics.median(from_click) < LATENCY_S, from_click
     finally:
         page.close()
         hex_app.close()

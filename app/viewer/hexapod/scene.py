@@ -19,8 +19,9 @@ The scene tree:
       com_drop, feet                  the foot points (stance feet dark)
 
 A walking robot leaves any fixed camera's view, so by default the world is shifted under the
-camera to keep the body's ground point at the origin (`follow`); the (infinite) grid moves with
-the ground, so the walk stays visible.
+camera to keep the body's ground point at the origin (`follow`); the grid moves with the
+ground, so the walk stays visible. The grid is finite and re-centred under the body in whole
+sections (`_SECTION_MM`), so its lines look fixed to the ground however far the robot walks.
 """
 
 from __future__ import annotations
@@ -49,6 +50,9 @@ PLATE = (120, 126, 138)
 MARGIN_COLOURS = {"safe": (40, 170, 90), "low": (235, 165, 30), "unstable": (220, 50, 50)}
 """Support polygon and CoM colours by the static stability margin."""
 _FLIP_Y = np.diag([1.0, -1.0, 1.0])
+
+_SECTION_MM = 50.0
+"""The grid's section: it moves under the walking body in whole sections."""
 
 
 def margin_colour(margin_m: float, *, low_m: float) -> tuple[int, int, int]:
@@ -136,16 +140,23 @@ class HexapodScene:
         scene.set_up_direction("+z")
         self.follow = True
         """Keep the body's ground point at the origin of the view (the world moves under it)."""
+        # Measured in a software-rendered page while the robot walks (chromium CPU per frame,
+        # and E-STOP's click → server beside two busy processes): the default lights' three
+        # shadow-map cascades and an infinite grid, whose shader covers everything up to the
+        # horizon, were most of each frame; a page busy with its frames takes a click late.
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
         self._world = scene.add_frame("/world", show_axes=False)
+        self._grid_mm = 12 * radius_mm
         self._grid = scene.add_grid(
             "/world/ground",
-            width=20 * radius_mm,
-            height=20 * radius_mm,
-            cell_size=10.0,
-            section_size=50.0,
+            width=self._grid_mm,
+            height=self._grid_mm,
+            cell_size=_SECTION_MM / 5,
+            section_size=_SECTION_MM,
             plane="xy",
-            infinite_grid=True,
-            fade_distance=12 * radius_mm,
+            infinite_grid=False,
+            shadow_opacity=0.0,
+            fade_distance=0.5 * self._grid_mm,
         )
         self.body = scene.add_frame(
             "/world/hexapod/body", show_axes=False, position=(0.0, 0.0, body_height_m * MM)
@@ -276,6 +287,9 @@ class HexapodScene:
                     )
             origin = np.array([body_mm[0], body_mm[1], 0.0])
             self._under_body.position = origin
+            centre = np.round(origin / _SECTION_MM) * _SECTION_MM
+            if not np.array_equal(centre, self._grid.position):  # a whole section walked
+                self._grid.position = centre
             self._show_support(pose, colour, origin)
             self._feet.points = pose.feet * MM - origin
             self._feet.colors = np.array(
