@@ -12,6 +12,8 @@ assumes. Every body keeps the body frame's orientation in the neutral pose.
   `LOOP_SOLIMP`; see docs/physics.md).
 - **Servos**: a `position` actuator on each input shaft with the leg file's stiffness,
   `forcerange` ±`torque_nm`, critically damped, with `SHAFT_ARMATURE` as the rotor's inertia.
+- **Torque sensors**: an `actuatorfrc` sensor per servo, in the servos' order, so a rollout
+  records every physics step's servo torques (the saturation share) in C.
 - **Contact**: only the ground collides with the robot: a sphere of `FOOT_RADIUS` at each foot
   point, the belly box under the body and the servo stacks (their contact is a fall). The
   links' collision boxes are in the model (group 3) but out of contact.
@@ -163,6 +165,12 @@ def mjcf_text(robot: Robot, options: ModelOptions | None = None) -> str:
     actuators = ET.SubElement(root, "actuator")
     for k in range(6):
         _leg(body, equality, actuators, robot, k, opt)
+    # The servos' torques as sensor data: what `mujoco.rollout` records at every physics step.
+    sensors = ET.SubElement(root, "sensor")
+    for k in range(6):
+        for ch in (1, 2, 3, 4):
+            name = name_of(k, f"input_{ch}")
+            ET.SubElement(sensors, "actuatorfrc", name=f"{name}_torque", actuator=name)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
 

@@ -105,6 +105,21 @@ class ServoBank:
         self.still = bool(np.all(self.sent_us == self.wanted_us) and np.all(self.setpoint == self.target))
         return self.setpoint
 
+    def plan(self, steps: int, dt: float) -> Array:
+        """The set points (steps, 24) rad of the next `steps` physics steps of dt each.
+
+        Row i is what `advance(dt)` returns at step i; once everything has arrived the rows
+        repeat the set point (nothing here depends on the simulated state: a walk's controls
+        are known before it is stepped).
+        """
+        out = np.empty((steps, 24))
+        i = 0
+        while i < steps and not self.still:
+            out[i] = self.advance(dt).reshape(24)
+            i += 1
+        out[i:] = self.setpoint.reshape(24)
+        return out
+
     def _hear(self) -> None:
         """The servo takes a new pulse only when it leaves the dead band around the last one."""
         moved = np.abs(self.sent_us - self.held_us) > self.deadband_us

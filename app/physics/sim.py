@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 import mujoco
+import mujoco.rollout
 import numpy as np
 import numpy.typing as npt
 
@@ -30,12 +31,16 @@ from app.model.urdf import ROOT_LINK
 from app.physics.mjcf import FOOT_RADIUS, ModelOptions, mjcf_text, name_of
 from app.physics.servo import ServoBank
 
-__all__ = ["ASSEMBLE_S", "SimulationDiverged", "Simulator"]
+__all__ = ["ASSEMBLE_S", "STEPPINGS", "SimulationDiverged", "Simulator"]
 
 Array = npt.NDArray[np.float64]
 
 ASSEMBLE_S = 0.05
 """Time (s) the loops settle with gravity off and the body held, before release."""
+STEPPINGS = ("rollout", "loop")
+"""How `Simulator.drive` steps a tick: in C through `mujoco.rollout`, or from Python."""
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+_CTRL = mujoco.mjtState.mjSTATE_CTRL.value
 SATURATED = 0.999
 """A servo whose force is at this share of its limit counts as saturated."""
 
@@ -66,6 +71,8 @@ class Simulator:
         options: timestep, solver, torque scale.
         seed: where within its dead band each servo starts (a real servo rests anywhere in it).
         start: where on the ground the body starts (x, y and yaw; default the origin).
+        stepping: "rollout" (MuJoCo steps each tick in C) or "loop" (one `mj_step` call from
+            Python per physics step); the two give the same state to the bit.
     """
 
     def __init__(
@@ -75,7 +82,11 @@ class Simulator:
         *,
         seed: int = 0,
         start: BodyPose | None = None,
+        stepping: str = "rollout",
     ) -> None:
+        if stepping not in STEPPINGS:
+            raise ValueError(f"stepping must be one of {', '.join(STEPPINGS)}, got {stepping!r}")
+        self.stepping = stepping
         self.robot = robot
         self.options = options or ModelOptions()
         mujoco.set_mju_user_warning(_note_warning)
@@ -103,6 +114,13 @@ class Simulator:
         self._belly_geoms = np.array([g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in base])
         self.limit = np.abs(m.actuator_forcerange[:, 1]).reshape(6, 4).copy()
         self._saturation_force = SATURATED * self.limit.reshape(24)
+        # The rollout's buffers: the full state, the warm start, the sensor data of a tick.
+        self._roller = mujoco.rollout.Rollout(nthread=0)
+        self._state = np.empty((1, mujoco.mj_stateSize(m, _FULL)))
+        self._warmstart = np.empty((1, m.nv))
+        self._sensors = np.empty((1, 0, m.nsensordata))
+        self._rollout_steps = 0
+        self._torque_sensors = np.array([int(m.sensor_adr[i]) for i in range(m.nsensor)])
         self.steps = 0
         """Physics steps since release."""
         self.saturated_steps = 0
@@ -148,16 +166,33 @@ class Simulator:
     def drive(self, inputs: npt.ArrayLike, dt: float) -> None:
         """Send one tick's inputs (6, 4) rad to the servos and step the physics for `dt` seconds.
 
+        The servos' set points for the whole tick are computed first (`ServoBank.plan`: they do
+        not depend on the simulated state), then MuJoCo steps them: in C through
+        `mujoco.rollout` (`stepping="rollout"`, the default) or one `mj_step` call per physics
+        step from Python (`stepping="loop"`, the reference the rollout is tested against).
+
         Raises:
             SimulationDiverged: the state turned non-finite.
         """
         self.servos.command(inputs)
+        m = self.model
+        steps = max(1, round(dt / m.opt.timestep))
+        if self.stepping == "loop":
+            self._step_loop(steps)
+        else:
+            self._step_rollout(self.servos.plan(steps, m.opt.timestep))
+        self.steps += steps
+        self._check_finite()
+        self.max_gap = max(self.max_gap, self.loop_gap())
+
+    def _step_loop(self, steps: int) -> None:
+        """Step from Python: the servo model advanced and `mj_step` called once per physics step."""
         m, d = self.model, self.data
         h = m.opt.timestep
         servos = self.servos
         force = d.actuator_force
         limit = self._saturation_force
-        left = max(1, round(dt / h))
+        left = steps
         while left > 0 and not servos.still:
             d.ctrl[:] = servos.advance(h).reshape(24)
             mujoco.mj_step(m, d)
@@ -168,7 +203,48 @@ class Simulator:
         for _ in range(left):
             mujoco.mj_step(m, d)
             self.saturated_steps += bool((np.abs(force) >= limit).any())
-        self.steps += max(1, round(dt / h))
+
+    def _step_rollout(self, ctrl: Array) -> None:
+        """Step the controls (steps, 24) in C with `mujoco.rollout`, on this `MjData`.
+
+        The rollout starts from this data's full state and its warm start, so the steps are the
+        ones `mj_step` would take; the data is left after the last one (the tick's readings are
+        read from it as after the loop). The servos' torques of every step come back as sensor
+        data. MuJoCo's rollout stops at the first warning; the steps it left are taken here
+        one by one, as the loop takes them.
+        """
+        m, d = self.model, self.data
+        steps = len(ctrl)
+        if self._rollout_steps != steps:
+            self._sensors = np.empty((1, steps, m.nsensordata))
+            self._rollout_steps = steps
+        mujoco.mj_getState(m, d, self._state[0], _FULL)
+        self._warmstart[0] = d.qacc_warmstart
+        t0 = d.time
+        self._roller.rollout(
+            [m],
+            [d],
+            self._state,
+            np.ascontiguousarray(ctrl).reshape(1, steps, m.nu),
+            control_spec=_CTRL,
+            skip_checks=True,  # the shapes are ours: no inference, no copies
+            nstep=steps,
+            initial_warmstart=self._warmstart,
+            state=None,
+            sensordata=self._sensors,
+            chunk_size=1,
+        )
+        taken = min(steps, round((d.time - t0) / m.opt.timestep))
+        torque = self._sensors[0, :taken][:, self._torque_sensors]
+        self.saturated_steps += int((np.abs(torque) >= self._saturation_force).any(axis=1).sum())
+        force = d.actuator_force
+        for row in ctrl[taken:]:  # after a warning (the loop goes on through it)
+            d.ctrl[:] = row
+            mujoco.mj_step(m, d)
+            self.saturated_steps += bool((np.abs(force) >= self._saturation_force).any())
+
+    def _check_finite(self) -> None:
+        m, d = self.model, self.data
         # MuJoCo resets a state whose accelerations blow up and counts a warning.
         bad = (
             mujoco.mjtWarning.mjWARN_BADQACC,
@@ -181,7 +257,6 @@ class Simulator:
                 f"the simulated state turned non-finite at t = {d.time:.4f} s "
                 f"(dt = {m.opt.timestep:g} s; a smaller --dt or a softer servo may help)"
             )
-        self.max_gap = max(self.max_gap, self.loop_gap())
 
     # ------------------------------------------------------------------ reading
     def loop_gap(self) -> float:
