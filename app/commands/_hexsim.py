@@ -359,8 +359,7 @@ def _text(name: str, f: Figures, seeds: Seeds) -> str:
     turn = (
         [
             f"  turn             {d['yaw_deg']:.1f} of {d['commanded_yaw_deg']:.1f} deg "
-            f"= {d['yaw_ratio']:.1%}"
-            + ("" if moves else f" (dt/2: {half['yaw_deg']:.1f} deg; {converged})")
+            f"= {d['yaw_ratio']:.1%}" + ("" if moves else f" (dt/2: {half['yaw_deg']:.1f} deg; {converged})")
         ]
         if math.isfinite(d["yaw_ratio"])
         else []

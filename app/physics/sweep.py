@@ -24,7 +24,7 @@ import msgspec
 from app.hexapod.gait import Gait
 from app.hexapod.robot import Robot
 from app.physics.mjcf import ModelOptions
-from app.physics.walk import simulate
+from app.physics.walk import plan_walk, simulate
 
 __all__ = ["SWEEP_STEPS", "SweepResult", "bisect", "body_mass_limit", "torque_limit", "with_body_mass"]
 
@@ -149,10 +149,11 @@ def torque_limit(
 ) -> SweepResult:
     """The smallest `torque_nm` scale with which `robot` walks `gait` on every seed (weak fails)."""
     opt = options or ModelOptions()
+    plan = plan_walk(robot, gait, cycles=SWEEP_CYCLES, dt_s=opt.timestep_s)  # the same walk at every torque
 
     def walk(log_scale: float, s: int) -> bool:
         scaled = dataclasses.replace(opt, torque_scale=math.exp(log_scale))
-        return simulate(robot, gait, cycles=SWEEP_CYCLES, options=scaled, seed=s).walks
+        return simulate(robot, gait, cycles=SWEEP_CYCLES, options=scaled, seed=s, plan=plan).walks
 
     walks = _Seeded(walk, seeds or (seed,))
     lo, hi = (math.log(s) for s in TORQUE_SCALE_RANGE)

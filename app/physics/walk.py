@@ -38,7 +38,7 @@ from app.hexapod.gait import GAITS, Gait
 from app.hexapod.polygon import support_polygon
 from app.hexapod.robot import Robot
 from app.hexapod.stability import stability_margin
-from app.hexapod.walker import Velocity, Walker
+from app.hexapod.walker import Tick, Velocity, Walker
 from app.physics.mjcf import ModelOptions
 from app.physics.sim import Simulator
 
@@ -55,9 +55,11 @@ __all__ = [
     "Sample",
     "Seeds",
     "Spread",
+    "WalkPlan",
     "check_size",
     "figures",
     "over_seeds",
+    "plan_walk",
     "simulate",
 ]
 
@@ -262,6 +264,52 @@ def check_size(gait: Gait, cycles: float, *, dt_s: float = ModelOptions.timestep
     return duration
 
 
+@dataclasses.dataclass(frozen=True)
+class WalkPlan:
+    """A walk's ticks computed before any physics: the walker's poses, feet, inputs and margins.
+
+    Nothing the walker does depends on the simulated state, so one plan drives every run of the
+    same walk: at dt and dt/2, on every seed, at every torque scale.
+    """
+
+    gait: str
+    ticks: tuple[Tick, ...]
+    """Each tick until the walk's end or the walker's fault (the faulted tick not included)."""
+    start: BodyPose
+    direction: Array
+    """(2,) the unit vector of the commanded travel (+x when standing still)."""
+    fault: str
+
+
+def plan_walk(
+    robot: Robot,
+    gait: Gait,
+    *,
+    velocity: Velocity | None = None,
+    policy: str = "force",
+    offset: BodyPose | None = None,
+    cycles: float = 3.0,
+    dt_s: float = ModelOptions.timestep_s,
+) -> WalkPlan:
+    """The walker's ticks of `cycles` cycles of `gait` at `TICK_RATE_HZ`.
+
+    Raises:
+        ValueError: a walk longer than the caps (`check_size` at `dt_s`).
+    """
+    duration = check_size(gait, cycles, dt_s=dt_s)
+    walker = Walker(robot, gait, velocity=velocity, policy=policy, offset=offset)
+    dt = 1.0 / TICK_RATE_HZ
+    start = walker.body_pose()
+    direction = _direction(walker)
+    ticks: list[Tick] = []
+    for _ in range(max(1, round(duration / dt))):
+        tick = walker.step(dt)
+        if tick.fault:
+            break
+        ticks.append(tick)
+    return WalkPlan(gait.name, tuple(ticks), start, direction, walker.fault)
+
+
 def simulate(
     robot: Robot,
     gait: Gait,
@@ -273,28 +321,36 @@ def simulate(
     options: ModelOptions | None = None,
     seed: int = 0,
     stop_on_fall: bool = True,
+    plan: WalkPlan | None = None,
+    stepping: str = "rollout",
 ) -> Run:
     """Walk `gait` from standing in the physics for `cycles` cycles.
+
+    `plan`: the walk's ticks already computed (`plan_walk` with the same robot, gait and
+    walk); `stepping`: how MuJoCo steps each tick (`Simulator`: "rollout" in C, "loop" from
+    Python, the same figures to the bit).
 
     Raises:
         ValueError: a walk longer than the caps.
         SimulationDiverged: the state turned non-finite.
     """
     opt = options or ModelOptions()
-    duration = check_size(gait, cycles, dt_s=opt.timestep_s)
-    walker = Walker(robot, gait, velocity=velocity, policy=policy, offset=offset)
-    sim = Simulator(robot, opt, seed=seed)
+    check_size(gait, cycles, dt_s=opt.timestep_s)
+    planning = time.perf_counter()
+    if plan is None:
+        plan = plan_walk(
+            robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, dt_s=opt.timestep_s
+        )
+    planning = time.perf_counter() - planning
+    sim = Simulator(robot, opt, seed=seed, stepping=stepping)
     dt = 1.0 / TICK_RATE_HZ
-    start = walker.body_pose()
-    direction = _direction(walker)
+    start = plan.start
+    direction = plan.direction
     samples: list[Sample] = []
     fell_t: float | None = None
     reason = ""
     wall = time.perf_counter()
-    for _ in range(max(1, round(duration / dt))):
-        tick = walker.step(dt)
-        if tick.fault:
-            break
+    for tick in plan.ticks:
         sim.drive(tick.solution.inputs, dt)
         sat = sim.saturated()
         pose = sim.body_pose()
@@ -323,9 +379,9 @@ def simulate(
                 fell_t = tick.t
                 if stop_on_fall:
                     break
-    wall = time.perf_counter() - wall
+    wall = time.perf_counter() - wall + planning  # the walk's time; building the model is not
     if not samples:
-        raise ValueError(f"{gait.name}: the walker stopped before its first tick ({walker.fault})")
+        raise ValueError(f"{gait.name}: the walker stopped before its first tick ({plan.fault})")
     last = samples[-1]
     heights = np.array([s.pose.z for s in samples])
     end = last.commanded
@@ -368,14 +424,16 @@ def figures(
     cycles: float = 3.0,
     options: ModelOptions | None = None,
     seed: int = 0,
+    stepping: str = "rollout",
 ) -> Figures:
-    """`simulate` at the options' timestep and at half of it."""
+    """`simulate` at the options' timestep and at half of it (one walk plan for both)."""
     opt = options or ModelOptions()
     half = dataclasses.replace(opt, timestep_s=opt.timestep_s / 2)
+    plan = plan_walk(
+        robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, dt_s=half.timestep_s
+    )
     runs = [
-        simulate(
-            robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, options=o, seed=seed
-        )
+        simulate(robot, gait, cycles=cycles, options=o, seed=seed, plan=plan, stepping=stepping)
         for o in (opt, half)
     ]
     return Figures(runs[0], runs[1])
@@ -455,21 +513,18 @@ def over_seeds(
     cycles: float = 3.0,
     options: ModelOptions | None = None,
     first: Run | None = None,
+    plan: WalkPlan | None = None,
 ) -> Seeds:
-    """`simulate` on each seed (`first`: the run of `seeds[0]`, already done)."""
+    """`simulate` on each seed (`first`: the run of `seeds[0]`, already done), one walk plan for all."""
+    dt_s = (options or ModelOptions()).timestep_s
+    if plan is None and len(seeds) > (first is not None):
+        plan = plan_walk(
+            robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, dt_s=dt_s
+        )
     runs = [
         first
         if first is not None and i == 0
-        else simulate(
-            robot,
-            gait,
-            velocity=velocity,
-            policy=policy,
-            offset=offset,
-            cycles=cycles,
-            options=options,
-            seed=seed,
-        )
+        else simulate(robot, gait, cycles=cycles, options=options, seed=seed, plan=plan)
         for i, seed in enumerate(seeds)
     ]
     return Seeds(tuple(seeds), tuple(runs))
