@@ -128,10 +128,13 @@ def test_no_loaded_foot_has_no_margin():
     assert dynamic_margin(np.zeros((6, 3)), np.zeros((6, 3))) == -math.inf
 
 
-def test_bench_section_measures_the_walk_beside_bare_stepping():
+def test_bench_section_measures_the_point_beside_bare_stepping_and_the_loop():
     assert "physics" in SECTIONS
     figures_ = {f.key: f for f in bench_physics.run(Leg(), quick=True)}
-    walk, bare = figures_["physics_realtime_factor"], figures_["physics_bare_realtime_factor"]
-    assert walk.value > 0 and bare.value > 0 and walk.target == ">= 3"
-    # The controller costs something: the walk is never faster than the bare model.
-    assert walk.value < bare.value
+    point, bare = figures_["physics_realtime_factor"], figures_["physics_bare_realtime_factor"]
+    loop = figures_["physics_loop_realtime_factor"]
+    assert point.value > 0 and bare.value > 0 and loop.value > 0 and point.target == ">= 3"
+    share = figures_["physics_point_over_bare"]
+    assert share.target == ">= 0.8" and share.value == pytest.approx(point.value / bare.value)
+    assert figures_["physics_point_over_loop"].value == pytest.approx(point.value / loop.value)
+    assert figures_["physics_bare_standing_realtime_factor"].value > 0
