@@ -41,9 +41,11 @@ from app.physics.walk import (
     Figures,
     Run,
     Seeds,
+    WalkPlan,
     check_size,
     figures,
     over_seeds,
+    plan_walk,
 )
 
 __all__ = ["DT_RANGE_S", "add_arguments", "run"]
@@ -156,11 +158,16 @@ def _run(
         if getattr(args, "foxglove", None)
         else None
     )
+    plans: dict[str, WalkPlan] = {}  # each gait's walk planned once: dt, dt/2 and every seed
     with logged_run(early) as end:
-        results = _simulated(lambda: _walks(robot, args, walks, opt, outputs, recorder=early, end=end))
+        results = _simulated(
+            lambda: _walks(robot, args, walks, opt, outputs, recorder=early, end=end, plans=plans)
+        )
     # The other seeds after the first seed's walk is logged (or streamed): the log is that one walk.
     spread = _simulated(
-        lambda: {name: _seeds(robot, args, walks[name], opt, f.run) for name, f in results.items()}
+        lambda: {
+            name: _seeds(robot, args, walks[name], opt, f.run, plans.get(name)) for name, f in results.items()
+        }
     )
     out = {
         "robot": robot.name,
@@ -188,7 +195,9 @@ def _seed_list(args: argparse.Namespace) -> tuple[int, ...]:
     return tuple(range(args.seed, args.seed + args.seeds))
 
 
-def _seeds(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions, first: Run) -> Seeds:
+def _seeds(
+    robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions, first: Run, plan: WalkPlan | None
+) -> Seeds:
     """The gait on every seed at dt (the first seed's run is the one already done)."""
     return over_seeds(
         robot,
@@ -200,10 +209,27 @@ def _seeds(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions
         cycles=args.cycles,
         options=opt,
         first=first,
+        plan=plan,
     )
 
 
-def _figures(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptions) -> Figures:
+def _figures(
+    robot: Robot,
+    args: argparse.Namespace,
+    walk: Walk,
+    opt: ModelOptions,
+    plans: dict[str, WalkPlan],
+    name: str,
+) -> Figures:
+    plans[name] = plan_walk(
+        robot,
+        walk.gait,
+        velocity=walk.velocity,
+        policy=args.policy,
+        offset=walk.offset,
+        cycles=args.cycles,
+        dt_s=opt.timestep_s / 2,
+    )
     return figures(
         robot,
         walk.gait,
@@ -213,6 +239,7 @@ def _figures(robot: Robot, args: argparse.Namespace, walk: Walk, opt: ModelOptio
         cycles=args.cycles,
         options=opt,
         seed=args.seed,
+        plan=plans[name],
     )
 
 
@@ -236,9 +263,11 @@ def _walks(
     *,
     recorder: Recorder | None,
     end: RunEnd,
+    plans: dict[str, WalkPlan],
 ) -> dict[str, Figures]:
-    """Each walk's figures; with one walk its exports and its log (or stream)."""
-    results = {name: _figures(robot, args, w, opt) for name, w in walks.items()}
+    """Each walk's figures (each walk's plan kept in `plans`); with one walk its exports and its
+    log (or stream)."""
+    results = {name: _figures(robot, args, w, opt, plans, name) for name, w in walks.items()}
     if args.export or args.record:
         (fig,) = results.values()
         _outputs(robot, args, fig, outputs)

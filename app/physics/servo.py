@@ -72,6 +72,8 @@ class ServoBank:
         self.held_us = self.sent_us + np.clip(offset, -self.deadband_us, self.deadband_us)
         self.target = self.angles(self.held_us)
         self.setpoint = self.target.copy()
+        self._dt = math.nan
+        self._slew_step = self._speed_step = np.zeros((6, 4))
         self.still = True
         """True while every pulse and set point has arrived (a physics step has nothing to move)."""
 
@@ -96,13 +98,14 @@ class ServoBank:
         """
         if self.still:  # most physics steps of a tick: everything has arrived
             return self.setpoint
-        if np.any(self.sent_us != self.wanted_us):
-            step = self.slew_us_per_s * dt
-            self.sent_us = self.sent_us + np.clip(self.wanted_us - self.sent_us, -step, step)
+        if dt != self._dt:  # the steps of dt (the same every call of a walk)
+            self._dt, self._slew_step, self._speed_step = dt, self.slew_us_per_s * dt, self.speed * dt
+        if (self.sent_us != self.wanted_us).any():
+            step = self._slew_step
+            self.sent_us = self.sent_us + _clip(self.wanted_us - self.sent_us, step)
             self._hear()
-        step = self.speed * dt
-        self.setpoint = self.setpoint + np.clip(self.target - self.setpoint, -step, step)
-        self.still = bool(np.all(self.sent_us == self.wanted_us) and np.all(self.setpoint == self.target))
+        self.setpoint = self.setpoint + _clip(self.target - self.setpoint, self._speed_step)
+        self.still = bool((self.sent_us == self.wanted_us).all() and (self.setpoint == self.target).all())
         return self.setpoint
 
     def plan(self, steps: int, dt: float) -> Array:
@@ -126,6 +129,11 @@ class ServoBank:
         if moved.any():
             self.held_us = np.where(moved, self.sent_us, self.held_us)
             self.target = self.angles(self.held_us)
+
+
+def _clip(x: Array, limit: Array) -> Array:
+    """`np.clip(x, -limit, limit)`, the same values, without its overhead on a (6, 4) array."""
+    return np.minimum(np.maximum(x, -limit), limit)
 
 
 def _quarter(pulses: Array) -> Array:

@@ -41,6 +41,17 @@ STEPPINGS = ("rollout", "loop")
 """How `Simulator.drive` steps a tick: in C through `mujoco.rollout`, or from Python."""
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 _CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+_BAD_WARNINGS = np.array(
+    [
+        int(w)
+        for w in (
+            mujoco.mjtWarning.mjWARN_BADQACC,
+            mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_BADQPOS,
+        )
+    ]
+)
+"""The warnings of a state MuJoCo found non-finite (and reset)."""
 SATURATED = 0.999
 """A servo whose force is at this share of its limit counts as saturated."""
 
@@ -103,6 +114,7 @@ class Simulator:
             for k in range(6)
             for j in JOINT_NAMES
         }
+        self._input_adr = np.array([[self._qadr[(k, f"input_{c}")] for c in (1, 2, 3, 4)] for k in range(6)])
         self._site_a = np.array([m.eq_obj1id[i] for i in range(m.neq)])
         self._site_b = np.array([m.eq_obj2id[i] for i in range(m.neq)])
         self._feet = np.array([_id(m, obj.mjOBJ_SITE, name_of(k, "foot")) for k in range(6)])
@@ -112,6 +124,8 @@ class Simulator:
         # The belly box and the six servo stacks: their touching the ground is a fall.
         base = {self._body} | {_id(m, obj.mjOBJ_BODY, name_of(k, ROOT_LINK)) for k in range(6)}
         self._belly_geoms = np.array([g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in base])
+        self._is_belly = np.zeros(m.ngeom, dtype=bool)
+        self._is_belly[self._belly_geoms] = True
         self.limit = np.abs(m.actuator_forcerange[:, 1]).reshape(6, 4).copy()
         self._saturation_force = SATURATED * self.limit.reshape(24)
         # The rollout's buffers: the full state, the warm start, the sensor data of a tick.
@@ -246,12 +260,7 @@ class Simulator:
     def _check_finite(self) -> None:
         m, d = self.model, self.data
         # MuJoCo resets a state whose accelerations blow up and counts a warning.
-        bad = (
-            mujoco.mjtWarning.mjWARN_BADQACC,
-            mujoco.mjtWarning.mjWARN_BADQVEL,
-            mujoco.mjtWarning.mjWARN_BADQPOS,
-        )
-        unstable = any(d.warning[w].number > 0 for w in bad)
+        unstable = bool(d.warning.number[_BAD_WARNINGS].any())
         if unstable or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             raise SimulationDiverged(
                 f"the simulated state turned non-finite at t = {d.time:.4f} s "
@@ -275,8 +284,7 @@ class Simulator:
 
     def inputs(self) -> Array:
         """(6, 4) the simulated input-shaft angles (rad)."""
-        q = self.data.qpos
-        return np.array([[q[self._qadr[(k, f"input_{c}")]] for c in (1, 2, 3, 4)] for k in range(6)])
+        return self.data.qpos[self._input_adr]
 
     def joint_values(self) -> dict[str, Array]:
         """Every joint of the leg's tree, (6,) values per name: what the scene draws."""
@@ -323,11 +331,7 @@ class Simulator:
 
     def belly_down(self) -> bool:
         """True while the body or a servo stack touches the ground."""
-        d = self.data
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if self._ground in (c.geom1, c.geom2) and (
-                c.geom1 in self._belly_geoms or c.geom2 in self._belly_geoms
-            ):
-                return True
-        return False
+        geoms = self.data.contact.geom
+        ground = (geoms == self._ground).any(axis=1)
+        belly = self._is_belly[geoms].any(axis=1)
+        return bool((ground & belly).any())

@@ -425,13 +425,16 @@ def figures(
     options: ModelOptions | None = None,
     seed: int = 0,
     stepping: str = "rollout",
+    plan: WalkPlan | None = None,
 ) -> Figures:
     """`simulate` at the options' timestep and at half of it (one walk plan for both)."""
     opt = options or ModelOptions()
     half = dataclasses.replace(opt, timestep_s=opt.timestep_s / 2)
-    plan = plan_walk(
-        robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, dt_s=half.timestep_s
-    )
+    check_size(gait, cycles, dt_s=half.timestep_s)
+    if plan is None:
+        plan = plan_walk(
+            robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, dt_s=half.timestep_s
+        )
     runs = [
         simulate(robot, gait, cycles=cycles, options=o, seed=seed, plan=plan, stepping=stepping)
         for o in (opt, half)
