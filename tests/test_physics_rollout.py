@@ -8,6 +8,7 @@ import io
 import json
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -108,3 +109,21 @@ def test_the_studys_physics_measure_steps_through_the_rollout(no_loop):
     row = run_point(plan.tasks[0])
     assert row["status"] == "ok", row["error"]
     assert row["sim.travel_mm"] > 0
+
+
+def test_after_a_warning_the_steps_the_rollout_left_are_stepped_as_the_loop_steps_them(robot):
+    # A NaN control: MuJoCo warns (bad controls, zeroed for that step) and its rollout stops.
+    fast, slow = Simulator(robot), Simulator(robot)
+    ctrl = np.tile(fast.data.ctrl, (40, 1))
+    ctrl[5, 3] = np.nan
+    fast._step_rollout(ctrl)
+    limit = 0.999 * slow.limit.reshape(24)
+    saturated = 0
+    for row in ctrl:
+        slow.data.ctrl[:] = row
+        mujoco.mj_step(slow.model, slow.data)
+        saturated += bool((np.abs(slow.data.actuator_force) >= limit).any())
+    assert fast.data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number == 1
+    assert fast.data.time == slow.data.time
+    assert np.array_equal(fast.data.qpos, slow.data.qpos) and np.array_equal(fast.data.qvel, slow.data.qvel)
+    assert fast.saturated_steps == saturated
