@@ -351,7 +351,9 @@ def test_the_pages_see_the_walk_at_the_display_rate_the_boards_every_tick(app: H
         ws.queue_message, app.hardware.show = real_queue, real_hardware  # type: ignore[method-assign]
         app.controller.reset_pose()
     rate = len(sent) / span
-    print(f"walking: {ticks / span:.0f} ticks/s, {draws / span:.1f} frames/s, {rate:.0f} messages/s")
+    print(
+        f"walking: {ticks / span:.0f} ticks/s, {draws / span:.1f} frames/s, {rate:.0f} messages/s"
+    )
     assert draws <= DISPLAY_HZ * span + 1, (draws, span)
     assert draws >= 2  # and the walk is drawn
     # The boards take every tick, at the clock's rate (one tick may fall either side of the window).

@@ -78,6 +78,8 @@ def describe_motion(velocity_m_per_rad: npt.ArrayLike, *, floor: float = 0.1) ->
     if biggest < 1e-6:
         return "the foot does not move (singular pose)"
     parts = [
-        f"{_AXES[i][0 if v[i] > 0 else 1]} {abs(v[i]):.2f}" for i in range(3) if abs(v[i]) >= floor * biggest
+        f"{_AXES[i][0 if v[i] > 0 else 1]} {abs(v[i]):.2f}"
+        for i in range(3)
+        if abs(v[i]) >= floor * biggest
     ]
     return ", ".join(parts) + " mm per +1°"
