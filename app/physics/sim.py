@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 import mujoco
+import mujoco.rollout
 import numpy as np
 import numpy.typing as npt
 
@@ -30,12 +31,27 @@ from app.model.urdf import ROOT_LINK
 from app.physics.mjcf import FOOT_RADIUS, ModelOptions, mjcf_text, name_of
 from app.physics.servo import ServoBank
 
-__all__ = ["ASSEMBLE_S", "SimulationDiverged", "Simulator"]
+__all__ = ["ASSEMBLE_S", "STEPPINGS", "SimulationDiverged", "Simulator"]
 
 Array = npt.NDArray[np.float64]
 
 ASSEMBLE_S = 0.05
 """Time (s) the loops settle with gravity off and the body held, before release."""
+STEPPINGS = ("rollout", "loop")
+"""How `Simulator.drive` steps a tick: in C through `mujoco.rollout`, or from Python."""
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+_CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+_BAD_WARNINGS = np.array(
+    [
+        int(w)
+        for w in (
+            mujoco.mjtWarning.mjWARN_BADQACC,
+            mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_BADQPOS,
+        )
+    ]
+)
+"""The warnings of a state MuJoCo found non-finite (and reset)."""
 SATURATED = 0.999
 """A servo whose force is at this share of its limit counts as saturated."""
 
@@ -66,6 +82,8 @@ class Simulator:
         options: timestep, solver, torque scale.
         seed: where within its dead band each servo starts (a real servo rests anywhere in it).
         start: where on the ground the body starts (x, y and yaw; default the origin).
+        stepping: "rollout" (MuJoCo steps each tick in C) or "loop" (one `mj_step` call from
+            Python per physics step); the two give the same state to the bit.
     """
 
     def __init__(
@@ -75,7 +93,11 @@ class Simulator:
         *,
         seed: int = 0,
         start: BodyPose | None = None,
+        stepping: str = "rollout",
     ) -> None:
+        if stepping not in STEPPINGS:
+            raise ValueError(f"stepping must be one of {', '.join(STEPPINGS)}, got {stepping!r}")
+        self.stepping = stepping
         self.robot = robot
         self.options = options or ModelOptions()
         mujoco.set_mju_user_warning(_note_warning)
@@ -92,6 +114,7 @@ class Simulator:
             for k in range(6)
             for j in JOINT_NAMES
         }
+        self._input_adr = np.array([[self._qadr[(k, f"input_{c}")] for c in (1, 2, 3, 4)] for k in range(6)])
         self._site_a = np.array([m.eq_obj1id[i] for i in range(m.neq)])
         self._site_b = np.array([m.eq_obj2id[i] for i in range(m.neq)])
         self._feet = np.array([_id(m, obj.mjOBJ_SITE, name_of(k, "foot")) for k in range(6)])
@@ -101,8 +124,17 @@ class Simulator:
         # The belly box and the six servo stacks: their touching the ground is a fall.
         base = {self._body} | {_id(m, obj.mjOBJ_BODY, name_of(k, ROOT_LINK)) for k in range(6)}
         self._belly_geoms = np.array([g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in base])
+        self._is_belly = np.zeros(m.ngeom, dtype=bool)
+        self._is_belly[self._belly_geoms] = True
         self.limit = np.abs(m.actuator_forcerange[:, 1]).reshape(6, 4).copy()
         self._saturation_force = SATURATED * self.limit.reshape(24)
+        # The rollout's buffers: the full state, the warm start, the sensor data of a tick.
+        self._roller = mujoco.rollout.Rollout(nthread=0)
+        self._state = np.empty((1, mujoco.mj_stateSize(m, _FULL)))
+        self._warmstart = np.empty((1, m.nv))
+        self._sensors = np.empty((1, 0, m.nsensordata))
+        self._rollout_steps = 0
+        self._torque_sensors = np.array([int(m.sensor_adr[i]) for i in range(m.nsensor)])
         self.steps = 0
         """Physics steps since release."""
         self.saturated_steps = 0
@@ -148,16 +180,33 @@ class Simulator:
     def drive(self, inputs: npt.ArrayLike, dt: float) -> None:
         """Send one tick's inputs (6, 4) rad to the servos and step the physics for `dt` seconds.
 
+        The servos' set points for the whole tick are computed first (`ServoBank.plan`: they do
+        not depend on the simulated state), then MuJoCo steps them: in C through
+        `mujoco.rollout` (`stepping="rollout"`, the default) or one `mj_step` call per physics
+        step from Python (`stepping="loop"`, the reference the rollout is tested against).
+
         Raises:
             SimulationDiverged: the state turned non-finite.
         """
         self.servos.command(inputs)
+        m = self.model
+        steps = max(1, round(dt / m.opt.timestep))
+        if self.stepping == "loop":
+            self._step_loop(steps)
+        else:
+            self._step_rollout(self.servos.plan(steps, m.opt.timestep))
+        self.steps += steps
+        self._check_finite()
+        self.max_gap = max(self.max_gap, self.loop_gap())
+
+    def _step_loop(self, steps: int) -> None:
+        """Step from Python: the servo model advanced and `mj_step` called once per physics step."""
         m, d = self.model, self.data
         h = m.opt.timestep
         servos = self.servos
         force = d.actuator_force
         limit = self._saturation_force
-        left = max(1, round(dt / h))
+        left = steps
         while left > 0 and not servos.still:
             d.ctrl[:] = servos.advance(h).reshape(24)
             mujoco.mj_step(m, d)
@@ -168,20 +217,55 @@ class Simulator:
         for _ in range(left):
             mujoco.mj_step(m, d)
             self.saturated_steps += bool((np.abs(force) >= limit).any())
-        self.steps += max(1, round(dt / h))
-        # MuJoCo resets a state whose accelerations blow up and counts a warning.
-        bad = (
-            mujoco.mjtWarning.mjWARN_BADQACC,
-            mujoco.mjtWarning.mjWARN_BADQVEL,
-            mujoco.mjtWarning.mjWARN_BADQPOS,
+
+    def _step_rollout(self, ctrl: Array) -> None:
+        """Step the controls (steps, 24) in C with `mujoco.rollout`, on this `MjData`.
+
+        The rollout starts from this data's full state and its warm start, so the steps are the
+        ones `mj_step` would take; the data is left after the last one (the tick's readings are
+        read from it as after the loop). The servos' torques of every step come back as sensor
+        data. MuJoCo's rollout stops at the first warning; the steps it left are taken here
+        one by one, as the loop takes them.
+        """
+        m, d = self.model, self.data
+        steps = len(ctrl)
+        if self._rollout_steps != steps:
+            self._sensors = np.empty((1, steps, m.nsensordata))
+            self._rollout_steps = steps
+        mujoco.mj_getState(m, d, self._state[0], _FULL)
+        self._warmstart[0] = d.qacc_warmstart
+        t0 = d.time
+        self._roller.rollout(
+            [m],
+            [d],
+            self._state,
+            np.ascontiguousarray(ctrl).reshape(1, steps, m.nu),
+            control_spec=_CTRL,
+            skip_checks=True,  # the shapes are ours: no inference, no copies
+            nstep=steps,
+            initial_warmstart=self._warmstart,
+            state=None,
+            sensordata=self._sensors,
+            chunk_size=1,
         )
-        unstable = any(d.warning[w].number > 0 for w in bad)
+        taken = min(steps, round((d.time - t0) / m.opt.timestep))
+        torque = self._sensors[0, :taken][:, self._torque_sensors]
+        self.saturated_steps += int((np.abs(torque) >= self._saturation_force).any(axis=1).sum())
+        force = d.actuator_force
+        for row in ctrl[taken:]:  # after a warning (the loop goes on through it)
+            d.ctrl[:] = row
+            mujoco.mj_step(m, d)
+            self.saturated_steps += bool((np.abs(force) >= self._saturation_force).any())
+
+    def _check_finite(self) -> None:
+        m, d = self.model, self.data
+        # MuJoCo resets a state whose accelerations blow up and counts a warning.
+        unstable = bool(d.warning.number[_BAD_WARNINGS].any())
         if unstable or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             raise SimulationDiverged(
                 f"the simulated state turned non-finite at t = {d.time:.4f} s "
                 f"(dt = {m.opt.timestep:g} s; a smaller --dt or a softer servo may help)"
             )
-        self.max_gap = max(self.max_gap, self.loop_gap())
 
     # ------------------------------------------------------------------ reading
     def loop_gap(self) -> float:
@@ -200,8 +284,7 @@ class Simulator:
 
     def inputs(self) -> Array:
         """(6, 4) the simulated input-shaft angles (rad)."""
-        q = self.data.qpos
-        return np.array([[q[self._qadr[(k, f"input_{c}")]] for c in (1, 2, 3, 4)] for k in range(6)])
+        return self.data.qpos[self._input_adr]
 
     def joint_values(self) -> dict[str, Array]:
         """Every joint of the leg's tree, (6,) values per name: what the scene draws."""
@@ -248,11 +331,7 @@ class Simulator:
 
     def belly_down(self) -> bool:
         """True while the body or a servo stack touches the ground."""
-        d = self.data
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if self._ground in (c.geom1, c.geom2) and (
-                c.geom1 in self._belly_geoms or c.geom2 in self._belly_geoms
-            ):
-                return True
-        return False
+        geoms = self.data.contact.geom
+        ground = (geoms == self._ground).any(axis=1)
+        belly = self._is_belly[geoms].any(axis=1)
+        return bool((ground & belly).any())
