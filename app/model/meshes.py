@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import msgspec
 import numpy as np
 import numpy.typing as npt
 import trimesh
@@ -30,6 +31,7 @@ from app.kinematics import Leg
 
 __all__ = [
     "COLOURS",
+    "DRAWN_CRANK_M",
     "LINK_COLOURS",
     "Drawing",
     "LinkMesh",
@@ -64,6 +66,9 @@ _ARC_STEP = math.radians(6.0)
 """Angular step of the revolved arcs: smooth enough at this size, small files."""
 _SECTIONS = 16
 """Facets around every cylinder."""
+DRAWN_CRANK_M = 0.006
+"""The crank length every mesh is built at before it is scaled to its leg (the paper leg's: its
+meshes are built as they are)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -188,7 +193,27 @@ def link_origins(drawing: Drawing) -> dict[str, Array]:
 
 
 def link_meshes(leg: Leg) -> dict[str, LinkMesh]:
-    """Every link's visual mesh, in its link frame."""
+    """Every link's visual mesh, in its link frame.
+
+    Built at a crank of `DRAWN_CRANK_M` and scaled to the leg's own size: trimesh merges the
+    vertices of a primitive that lie closer than its absolute tolerance (`trimesh.tol.merge`,
+    1e-8 m), which at a crank of 3 mm or less breaks the thin arcs and shafts (open, partly
+    inside out: negative volumes and inertias that violate the triangle inequality).
+    """
+    k = DRAWN_CRANK_M / leg.crank
+    if k == 1.0:
+        return _link_meshes(leg)
+    g = leg.spec.geometry
+    geometry = msgspec.structs.replace(
+        g, femur_mm=g.femur_mm * k, tibia_mm=g.tibia_mm * k, crank_mm=g.crank_mm * k
+    )
+    drawn = _link_meshes(Leg(msgspec.structs.replace(leg.spec, geometry=geometry)))
+    for part in drawn.values():
+        part.mesh.apply_scale(1.0 / k)
+    return drawn
+
+
+def _link_meshes(leg: Leg) -> dict[str, LinkMesh]:
     dr = Drawing.of(leg)
     size = dr.size
     meshes: dict[str, trimesh.Trimesh] = {"body": _body(dr)}
