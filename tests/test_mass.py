@@ -7,13 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yourdfpy
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app.kinematics import Leg
-from app.legfile import LegFileError, default_leg_path, parse_leg
+from app.legfile import RANGES, LegFileError, default_leg_path, parse_leg
 from app.model import packaged_urdf, write_model
 from app.model.mass import mass_model
+from app.study.keys import Base, Scaling, build
 
 LEG = Leg()
 STROKE = float(np.degrees(LEG.stroke[0]))
@@ -124,3 +125,29 @@ def test_mujoco_loads_and_steps_the_urdf():
     links = mass_model(LEG).links
     moving = sum(link.mass_kg for name, link in links.items() if name != "body")
     assert float(model.body_mass[1:].sum()) == pytest.approx(moving, rel=1e-6)
+
+
+def _principal_ok(inertia: np.ndarray) -> bool:
+    a, b, c = np.linalg.eigvalsh(inertia)
+    return bool(a > 0.0 and c <= a + b + 1e-12 * c)
+
+
+@given(st.floats(0.1, 2.0), st.floats(1.0, 3.0))
+@settings(max_examples=15, deadline=None)
+def test_every_size_of_leg_has_physical_inertias_and_its_stated_mass(scale, mass_exponent):
+    # The study's `scale` with masses ~ size^e: every link keeps its share of the mass, its
+    # inertia grows as size^(e + 2), and its principal moments are positive and a triangle.
+    # (trimesh's absolute merge tolerance once broke the thin shafts below 0.5x.)
+    mass_k = scale**mass_exponent
+    assume(LEG.spec.mass_g * mass_k >= RANGES["mass_g"][0])  # the leg file's lightest leg
+    scaling = Scaling(mass_exponent=mass_exponent, torque_exponent=3)
+    point = build(Base.default(), {"scale": scale}, scaling=scaling)
+    small, paper = mass_model(Leg(point.leg)), mass_model(LEG)
+    assert small.total_kg == pytest.approx(LEG.spec.mass_g * 1e-3 * mass_k, rel=1e-9)
+    for name, link in small.links.items():
+        ref = paper.links[name]
+        assert _principal_ok(link.inertia), (scale, name, np.linalg.eigvalsh(link.inertia))
+        assert link.mass_kg == pytest.approx(ref.mass_kg * mass_k, rel=1e-6), name
+        expected = ref.inertia * mass_k * scale**2
+        np.testing.assert_allclose(link.inertia, expected, rtol=1e-5, atol=1e-9 * expected.max())
+        np.testing.assert_allclose(link.com, ref.com * scale, rtol=1e-6, atol=1e-9 * scale)

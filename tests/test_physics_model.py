@@ -21,6 +21,7 @@ from app.model.urdf import collision_boxes, urdf_text
 from app.physics.mjcf import FOOT_RADIUS, mjcf_text
 from app.physics.servo import ServoBank
 from app.physics.sim import SimulationDiverged, Simulator
+from app.study.keys import Base, Scaling, build
 
 
 @pytest.fixture(scope="module")
@@ -127,3 +128,35 @@ def test_servo_keys_are_checked(key, value):
         with pytest.raises(LegFileError, match=key) as info:
             parse_leg(text)
         assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(("scale", "mass_exponent"), [(0.1, 2.0), (0.25, 3.0), (0.5, 3.0), (2.0, 3.0)])
+def test_mujoco_compiles_the_hexapod_at_every_size(scale, mass_exponent):
+    # MuJoCo's compiler checks every body's inertia (positive, A + B >= C): at 0.5x and 0.25x
+    # it once refused the input shafts'.
+    import mujoco
+
+    scaling = Scaling(mass_exponent=mass_exponent, torque_exponent=3)
+    point = build(Base.default(), {"scale": scale}, scaling=scaling)
+    model = mujoco.MjModel.from_xml_string(mjcf_text(point.robot))
+    legs = sum(m.total_kg for m in point.robot.mass_models)
+    assert float(model.body_mass.sum()) == pytest.approx(legs + point.robot.body_mass_kg, rel=1e-6)
+    assert np.all(model.body_inertia[1:] > 0.0)
+
+
+def test_mujoco_holds_the_mass_models_inertia_tensors(robot):
+    # The inertials are written as principal moments and axes: rebuilt, they are the tensors.
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(mjcf_text(robot))
+    k = 2  # a mirrored leg: its tensors are turned through a reflection
+    assert np.linalg.det(robot.mount_rotation[k]) < 0
+    for name, link in robot.mass_models[k].links.items():
+        body = model.body(f"leg{k + 1}_{name}")
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, body.iquat)
+        rot = rot.reshape(3, 3)
+        tensor = rot @ np.diag(body.inertia) @ rot.T
+        mount = robot.mount_rotation[k]
+        expected = mount @ link.inertia @ mount.T
+        np.testing.assert_allclose(tensor, expected, rtol=0, atol=1e-6 * link.inertia.max())

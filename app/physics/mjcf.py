@@ -279,14 +279,44 @@ def _box_inertia(mass: float, size: Array) -> Array:
 
 
 def _inertial(el: ET.Element, mass: float, com: Array, inertia: Array) -> None:
-    i = inertia
+    """The inertial as principal moments and their axes.
+
+    Diagonalised here, not by MuJoCo from `fullinertia`: its eigen solver stops at an absolute
+    1e-15 kg·m², which turns the principal moments of a link a tenth of the paper's size
+    (1e-16 kg·m² and less) negative.
+    """
+    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(axes) < 0.0:
+        axes[:, 0] = -axes[:, 0]  # a rotation, not a reflection
     ET.SubElement(
         el,
         "inertial",
         pos=_nums(com),
         mass=_num(max(mass, 1e-9)),
-        fullinertia=_nums((i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2])),
+        diaginertia=_nums(moments),
+        quat=_nums(_quaternion(axes)),
     )
+
+
+def _quaternion(rot: Array) -> Array:
+    """(w, x, y, z) of a rotation matrix (Shepperd's method: stable for every rotation)."""
+    m = rot
+    trace = float(np.trace(m))
+    diag = (trace, float(m[0, 0]), float(m[1, 1]), float(m[2, 2]))
+    k = int(np.argmax(diag))
+    if k == 0:
+        w = 0.5 * math.sqrt(1.0 + trace)
+        q = (w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w))
+    elif k == 1:
+        x = 0.5 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = ((m[2, 1] - m[1, 2]) / (4 * x), x, (m[0, 1] + m[1, 0]) / (4 * x), (m[0, 2] + m[2, 0]) / (4 * x))
+    elif k == 2:
+        y = 0.5 * math.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
+        q = ((m[0, 2] - m[2, 0]) / (4 * y), (m[0, 1] + m[1, 0]) / (4 * y), y, (m[1, 2] + m[2, 1]) / (4 * y))
+    else:
+        z = 0.5 * math.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
+        q = ((m[1, 0] - m[0, 1]) / (4 * z), (m[0, 2] + m[2, 0]) / (4 * z), (m[1, 2] + m[2, 1]) / (4 * z), z)
+    return np.asarray(q, dtype=float)
 
 
 def _z_axis(rpy: tuple[float, float, float]) -> Array:
