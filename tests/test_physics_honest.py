@@ -8,6 +8,7 @@ import json
 
 import mujoco
 import numpy as np
+import pytest
 
 from app.cli import main
 from app.hexapod.gait import GAITS
@@ -105,3 +106,18 @@ def test_a_limit_is_a_bracket_over_seeds():
     text = result.text()
     head = f"walks at {result.walks_at:.3g} g on 2 of 2 seeds, fails at {result.fails_at:.3g}"
     assert text.startswith(head)
+
+
+def test_travel_is_measured_over_a_whole_cycle_not_at_the_last_tick():
+    # The body sways across a sideways walk by about 2 mm within every cycle; at the last tick
+    # of 3 cycles it was at the top of that sway and the walk read 102.7 %.
+    robot = Robot.default()
+    walk = apply_settings(robot, GAITS["tripod"], {"vy_mm_s": 17.5})
+    run = simulate(robot, walk.gait, velocity=walk.velocity, offset=walk.offset, cycles=3.0)
+    lead = np.array([(s.pose.y - s.commanded.y) for s in run.samples])
+    n = round(walk.gait.period_s * walk_module.TICK_RATE_HZ)
+    assert np.ptp(lead[-n:]) > 1e-3  # the sway is there, a millimetre and more
+    # Sideways is +y: the travel is the commanded travel plus the cycle's mean lead along it.
+    assert run.travel_m == pytest.approx(run.commanded_travel_m + lead[-n:].mean(), abs=1e-5)
+    assert abs(run.travel_ratio - 1.0) < 0.015
+    assert abs(run.commanded_travel_m + lead[-1] - run.travel_m) > 5e-4  # the last tick differs

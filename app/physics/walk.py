@@ -56,6 +56,7 @@ __all__ = [
     "Seeds",
     "Spread",
     "check_size",
+    "cycle_mean",
     "figures",
     "over_seeds",
     "simulate",
@@ -330,7 +331,11 @@ def simulate(
     heights = np.array([s.pose.z for s in samples])
     end = last.commanded
     commanded = float(np.hypot(end.x - start.x, end.y - start.y))
-    moved = np.array([last.pose.x - start.x, last.pose.y - start.y])
+    # The commanded travel plus the body's mean lead over the last whole cycle: the body sways
+    # within every cycle (sideways by up to 2 mm), so its position at the last tick alone moves
+    # the ratio by a few per cent with the phase the walk ends at.
+    lead = [(s.pose.x - s.commanded.x, s.pose.y - s.commanded.y) for s in samples]
+    moved = np.array([end.x - start.x, end.y - start.y]) + cycle_mean(lead, gait.period_s)
     left = np.array([-direction[1], direction[0]])
     return Run(
         gait=gait.name,
@@ -523,6 +528,23 @@ def _fall(sim: Simulator, pose: BodyPose) -> str:
         roll, pitch = math.degrees(pose.roll), math.degrees(pose.pitch)
         return f"tipped over (roll {roll:.0f} deg, pitch {pitch:.0f} deg)"
     return ""
+
+
+def cycle_mean(values: npt.ArrayLike, period_s: float) -> Array:
+    """The mean of per-tick `values` (N, …) over the last whole cycle of the gait (all N when
+    the walk is shorter than a cycle).
+
+    A whole cycle holds every phase of the gait once, so a sway that repeats every cycle
+    averages out and only what is steady stays.
+
+    Example:
+        >>> t = np.arange(100) / TICK_RATE_HZ  # 2 s of ticks; a 0.8 s cycle is 40 of them
+        >>> sway = 0.3 + np.sin(2 * np.pi * t / 0.8)
+        >>> round(float(cycle_mean(sway, 0.8)), 12), round(float(sway[-1]), 3)
+        (0.3, 0.456)
+    """
+    n = max(1, round(period_s * TICK_RATE_HZ))
+    return np.asarray(values, dtype=float)[-n:].mean(axis=0)
 
 
 def _turn(yaws: list[float]) -> float:
