@@ -54,3 +54,40 @@ def write_study(folder: Path) -> Path:
     store.write(rows[:3])
     store.write(rows[3:])
     return folder / "femur-results"
+
+
+SCALES = (0.5, 0.75)
+
+SCALE_STUDY = """
+name = "size"
+measure = ["workspace"]
+[vary]
+scale = [0.5, 0.75]
+[scaling]
+mass_exponent = 3
+torque_exponent = 3
+"""
+
+
+def write_scale_study(folder: Path) -> Path:
+    """`size.toml`, which varies `scale` (and so the robot), and its two rows; the folder."""
+    (folder / "size.toml").write_text(SCALE_STUDY)
+    store = Store(folder / "size-results", schema({"scale": pa.float64()}, ("workspace",)))
+    rows = [
+        {
+            "key": f"s{i}",
+            "antleg_version": __version__,
+            "status": "ok",
+            "error": None,
+            "wall_s": 0.5,
+            "cpu_s": 0.5,
+            "scale": scale,
+            # V grows as size³ (the study's own figures: 2.92 and 9.86 × 10³ mm³).
+            "workspace.v_fixed_mm3": 1.59e4 * scale**3,
+            "workspace.v_free_mm3": 2.34e4 * scale**3,
+            "workspace.ratio": 1.47,
+        }
+        for i, scale in enumerate(SCALES)
+    ]
+    store.write(rows)
+    return folder / "size-results"

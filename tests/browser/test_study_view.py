@@ -1,4 +1,5 @@
-"""The Study view in a real browser: the scatter, an axis switched, a point picked, its leg drawn.
+"""The Study view in a real browser: the scatter, an axis switched, a point picked, its leg drawn,
+and for a study that varies the robot, the point's hexapod beside the paper's.
 
 A results folder of six points is written straight through `app.study.results.Store` (no Dask
 run); the page shows one circle per point with the front marked, switches its y axis, and on
@@ -18,14 +19,14 @@ import numpy as np
 import pytest
 import yourdfpy
 from pages import wait_until  # tests/browser/pages.py
-from studyfolder import write_study  # tests/studyfolder.py
+from studyfolder import write_scale_study, write_study  # tests/studyfolder.py
 
 from app.kinematics import Leg
 from app.model import resolve_urdf
 from app.study.points import point_of
 from app.viewer.scene import MM
 from app.viewer.study import StudyData, start
-from app.viewer.study.app import POINT
+from app.viewer.study.app import PAPER_ROBOT, POINT, POINT_ROBOT
 
 pytestmark = pytest.mark.browser
 
@@ -134,9 +135,72 @@ def test_scatter_axis_and_a_chosen_points_leg(browser, view):
         assert not np.allclose(before, expected, rtol=0.01), "femur 18 and 30 mm legs differ in the page"
         paper = _page_extent(page, "/paper/leg")
         assert np.all(np.isfinite(paper)) and not np.allclose(paper, expected, rtol=0.01)
+        # A study of the leg alone draws no robots.
+        assert view.paper_robot is None
+        assert np.all(np.isnan(_page_extent(page, PAPER_ROBOT))) and np.all(
+            np.isnan(_page_extent(page, POINT_ROBOT))
+        )
 
         SHOTS.mkdir(parents=True, exist_ok=True)
         page.wait_for_timeout(1500)  # a few frames of the software renderer
         page.screenshot(path=str(SHOTS / "study.png"))
+    finally:
+        page.close()
+
+
+@pytest.fixture(scope="module")
+def size_view(tmp_path_factory) -> Iterator[object]:
+    tmp = tmp_path_factory.mktemp("size")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_CACHE_HOME", str(tmp / "cache"))
+        study_view = start(StudyData.load(write_scale_study(tmp)), host="127.0.0.1", port=0)
+        yield study_view
+        study_view.close()
+
+
+def _origin_x(page, root: str) -> float:
+    """The x (mm) of `root`'s frame in its parent, as the page's scene holds it."""
+    return float(
+        page.evaluate(
+            "(root) => { const n = window.__viserMutable.nodeRefFromName[root]; "
+            "return n ? n.position.x : NaN; }",
+            root,
+        )
+    )
+
+
+def test_a_study_of_sizes_draws_the_points_hexapod_beside_the_papers(browser, size_view):
+    page = browser.new_page()
+    try:
+        page.goto(size_view.server.url())
+        page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
+        page.locator("svg.study-scatter").wait_for(timeout=60_000)
+        page.add_style_tag(content=".mantine-Notification-root { display: none !important; }")
+        assert size_view.chosen == 1  # the larger leg is the front's first point (scale 0.75)
+
+        # `scale` scales every length of the robot: the point's hexapod is the paper's at 0.75,
+        # on every axis, as the page's scene holds the meshes.
+        def ratio() -> np.ndarray:
+            return _page_extent(page, f"{POINT_ROBOT}/robot") / _page_extent(page, f"{PAPER_ROBOT}/robot")
+
+        wait_until(lambda: np.allclose(ratio(), 0.75, rtol=0.01), timeout=30)
+        paper = _page_extent(page, f"{PAPER_ROBOT}/robot")
+        assert paper[0] > 100.0  # the default hexapod, not a leg: over 100 mm across
+
+        # Row 0 (0.5x): the robot is rebuilt at its size and moved to stand clear of the paper's.
+        slider = page.locator(f'[id="{_label(page, "point").get_attribute("for")}"] [role="slider"]')
+        slider.press("Home")
+        wait_until(lambda: size_view.chosen == 0)
+        wait_until(lambda: np.allclose(ratio(), 0.5, rtol=0.01), timeout=30)
+        gap = (
+            _origin_x(page, POINT_ROBOT)
+            - 0.5 * paper[0]
+            - 0.5 * _page_extent(page, f"{POINT_ROBOT}/robot")[0]
+        )
+        assert gap > 0.1 * paper[0]  # beside it, not overlapping
+
+        SHOTS.mkdir(parents=True, exist_ok=True)
+        page.wait_for_timeout(1500)
+        page.screenshot(path=str(SHOTS / "study-robot.png"))
     finally:
         page.close()

@@ -4,7 +4,9 @@
   direction chosen per axis (`app.study.pareto`) marked and joined;
 - a chosen point (slider, or "next on the front"): its row in a table, and its leg, rebuilt
   from the study's base and the point's values by the study's own code
-  (`app.study.points.point_of`), drawn beside the paper's leg, both at their neutral pose.
+  (`app.study.points.point_of`), drawn beside the paper's leg, both at their neutral pose;
+- when the study varies the robot (a robot-file key or `scale`) or names a base robot, the
+  point's hexapod too, standing beside the paper's (the built-in robot) behind the legs.
 
 Every tab shows the same choice (the GUI is the server's). A value a client sends that is not
 one the page offered (a column, a direction, a row) is ignored.
@@ -23,9 +25,11 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
+from app.hexapod.robot import Robot
 from app.kinematics import Leg
 from app.legfile import LegFileError, load_leg
 from app.model import ModelFiles, resolve_urdf
+from app.study.keys import ROBOT_KEYS
 from app.study.pareto import pareto_front
 from app.study.points import point_of
 from app.viewer.app import OPENING_FOV
@@ -33,13 +37,27 @@ from app.viewer.camera import covered, fit_view
 from app.viewer.scene import MM
 from app.viewer.study.data import COST, StudyData
 from app.viewer.study.plot import scatter_svg
+from app.viewer.study.robot import DrawnRobot
 
-__all__ = ["DIRECTIONS", "PAPER", "POINT", "DrawnLeg", "StudyView", "default_direction"]
+__all__ = [
+    "DIRECTIONS",
+    "PAPER",
+    "PAPER_ROBOT",
+    "POINT",
+    "POINT_ROBOT",
+    "DrawnLeg",
+    "StudyView",
+    "default_direction",
+    "shows_robots",
+]
 
 DIRECTIONS = ("maximised", "minimised")
 PAPER = "/paper"
 POINT = "/point"
 """Scene roots: the paper's leg and the chosen point's (each leg under `<root>/leg`)."""
+PAPER_ROBOT = "/paper_robot"
+POINT_ROBOT = "/point_robot"
+"""Scene roots of the two hexapods (each under `<root>/robot`), when the study varies the robot."""
 PAPER_COLOUR = (0.62, 0.64, 0.68)
 POINT_COLOUR = (0.11, 0.49, 0.84)
 _SMALLER_IS_BETTER = (
@@ -61,6 +79,15 @@ def default_direction(column: str) -> str:
     ('minimised', 'maximised')
     """
     return "minimised" if column.rpartition(".")[2] in _SMALLER_IS_BETTER else "maximised"
+
+
+def shows_robots(data: StudyData) -> bool:
+    """Whether the view draws the points' robots: a study that varies a robot-file key or the
+    size, or that names a base robot of its own."""
+    spec = data.spec
+    if spec is None:
+        return False
+    return spec.robot is not None or any(k in ROBOT_KEYS or k == "scale" for k in spec.vary)
 
 
 class DrawnLeg:
@@ -116,6 +143,7 @@ class StudyView:
         self._lock = threading.RLock()
         self._columns = {c: data.values(c) for c in data.numeric}
         self._point_leg: DrawnLeg | None = None
+        self._point_robot: DrawnRobot | None = None
         self.chosen = 0
         self.point_error: str | None = None
         """Why the chosen point's leg is not drawn (None: it is)."""
@@ -159,7 +187,7 @@ class StudyView:
         server.scene.add_label(f"{PAPER}/label", "the paper's leg", position=(0.0, 0.0, 0.35 * reach))
         self._point_frame = server.scene.add_frame(POINT, show_axes=False, position=(2.2 * reach, 0.0, 0.0))
         self._point_label = server.scene.add_label(f"{POINT}/label", "", position=(0.0, 0.0, 0.35 * reach))
-        server.scene.add_grid(
+        grid = server.scene.add_grid(
             "/ground",
             width=8 * reach,
             height=4 * reach,
@@ -167,15 +195,43 @@ class StudyView:
             section_size=25.0,
             position=(1.1 * reach, 0.0, -1.05 * reach),
         )
-        # From the front and a little above, both legs in the part of a 1280×800 window the
+        centre, radius = (1.1 * reach, 0.0, -0.45 * reach), 1.9 * reach
+        view_from = (0.0, -1.0, 0.35)
+        self.paper_robot: DrawnRobot | None = None
+        if shows_robots(data):
+            # The hexapods stand behind the legs, on the same ground, the paper's on the left.
+            paper_robot = Robot.default()
+            ground = -1.05 * reach
+            self.paper_robot = DrawnRobot(
+                server,
+                paper_robot,
+                resolve_urdf(paper_robot.legs[0].spec),
+                root=PAPER_ROBOT,
+                colour=PAPER_COLOUR,
+            )
+            size = self.paper_robot.size_mm
+            self._robot_y = 1.6 * reach + 0.5 * float(size[1])
+            server.scene.add_frame(PAPER_ROBOT, show_axes=False, position=(0.0, self._robot_y, ground))
+            server.scene.add_label(
+                f"{PAPER_ROBOT}/label", "the paper's hexapod", position=(0.0, 0.0, 1.3 * float(size[2]))
+            )
+            self._point_robot_frame = server.scene.add_frame(
+                POINT_ROBOT, show_axes=False, position=(float(size[0]), self._robot_y, ground)
+            )
+            # Both rows in view: the legs in front, the robots (a paper robot's width each) behind.
+            centre = (0.5 * float(size[0]), 0.5 * self._robot_y, ground + 0.5 * float(size[2]))
+            radius = 0.35 * float(np.hypot(2.0 * size[0], self._robot_y + 0.5 * size[1] + reach))
+            view_from = (0.0, -1.0, 0.8)  # higher: the legs' row in front does not hide the robots'
+            grid.height = 2.0 * (self._robot_y + size[1])
+            grid.width = 6.0 * size[0]
+        # From the front and a little above, everything in the part of a 1280×800 window the
         # panel leaves free (the leg app's framing).
         camera = server.initial_camera
         camera.fov = OPENING_FOV
-        centre = (1.1 * reach, 0.0, -0.45 * reach)
         opening = fit_view(
-            (0.0, -1.0, 0.35),
+            view_from,
             centre=centre,
-            radius=1.9 * reach,
+            radius=radius,
             fov=OPENING_FOV,
             aspect=1.6,
             covered=covered(1280.0),
@@ -183,7 +239,7 @@ class StudyView:
         camera.look_at = opening.look_at
         camera.position = opening.position
         camera.near = 1.0
-        camera.far = 100.0 * reach
+        camera.far = 100.0 * max(reach, radius)
 
         self._axis_handles = (self.x, self.x_dir, self.y, self.y_dir)
         self._axes_shown: tuple[Any, ...] | None = None
@@ -276,6 +332,9 @@ class StudyView:
         if self._point_leg is not None:
             self._point_leg.remove()
             self._point_leg = None
+        if self._point_robot is not None:
+            self._point_robot.remove()
+            self._point_robot = None
         data = self.data
         if data.spec is None or data.base is None:
             self.point_error = "no study file (pass --study FILE.toml): the point's leg is not drawn"
@@ -285,9 +344,12 @@ class StudyView:
         try:
             point = point_of(data.spec, data.base, data.rows[self.chosen])
             leg = Leg(point.leg)
-            self._point_leg = DrawnLeg(
-                self.server, leg, resolve_urdf(point.leg), root=POINT, colour=POINT_COLOUR
-            )
+            model = resolve_urdf(point.leg)
+            self._point_leg = DrawnLeg(self.server, leg, model, root=POINT, colour=POINT_COLOUR)
+            if self.paper_robot is not None:
+                self._point_robot = DrawnRobot(
+                    self.server, point.robot, model, root=POINT_ROBOT, colour=POINT_COLOUR
+                )
         except (ValueError, LegFileError) as exc:
             self.point_error = f"this point's leg cannot be built: {' '.join(str(exc).split())}"
             self._point_label.text = f"row {self.chosen}: not drawn"
@@ -299,6 +361,11 @@ class StudyView:
         self._point_frame.position = (gap, 0.0, 0.0)
         self._point_label.position = (0.0, 0.0, 0.35 * self._point_leg.reach_mm)
         self._point_label.text = f"row {self.chosen}"
+        if self.paper_robot is not None and self._point_robot is not None:
+            # Beside the paper's robot whatever its size, with a gap of a fifth of the paper's.
+            paper, own = float(self.paper_robot.size_mm[0]), float(self._point_robot.size_mm[0])
+            x = 0.5 * (paper + own) + 0.2 * paper
+            self._point_robot_frame.position = (x, self._robot_y, self._point_robot_frame.position[2])
         self._show_row()
 
     def close(self) -> None:
