@@ -5,8 +5,9 @@ servos as the boards' pulses would (`app.physics.servo`), and the physics steps 
 tick. The figures compare the simulated body with the commanded one:
 
 - travel along the commanded direction, against the commanded travel (`travel_ratio`), and
-  across it (`lateral_m`); the body's turn against the commanded one (`yaw_ratio`: a turn on
-  the spot is judged by it);
+  across it (`lateral_m`): the commanded travel plus the body's mean lead over the last whole
+  cycle (`cycle_mean`), so the body's sway within a cycle does not count; the body's turn
+  against the commanded one (`yaw_ratio`: a turn on the spot is judged by it);
 - body height (mean and lowest), the largest roll and pitch;
 - `saturated_fraction`: the share of physics steps with any servo at its torque limit;
 - `stance_slip_mm`: the farthest a foot slides while it is meant to stand;
