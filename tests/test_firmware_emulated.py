@@ -466,18 +466,38 @@ _SPIN = bytes([0xFE, 0xE7])  # b .
 
 
 @pytest.mark.parametrize(
-    ("what", "op", "address"),
-    [("4-byte load", bytes([0x01, 0x68]), 0x20000001), ("2-byte store", bytes([0x01, 0x80]), 0x20000103)],
+    ("what", "op", "pointer", "address"),
+    [
+        ("4-byte load", bytes([0x01, 0x68]), 0x20000001, 0x20000001),  # ldr r1, [r0]
+        ("2-byte store", bytes([0x01, 0x80]), 0x20000103, 0x20000103),  # strh r1, [r0]
+        ("2-byte load", bytes([0x41, 0x88]), 0x20000001, 0x20000003),  # ldrh r1, [r0, #2]
+        ("4-byte store", bytes([0x41, 0x60]), 0x20000002, 0x20000006),  # str r1, [r0, #4]
+        ("4-byte store", bytes([0x01, 0x50]), 0x10000001, 0x20000002),  # str r1, [r0, r0]
+        ("4-byte load", bytes([0x01, 0x58]), 0x10000801, 0x20001002),  # ldr r1, [r0, r0]
+        ("4-byte load", bytes([0x02, 0xC8]), 0x20000402, 0x20000402),  # ldm r0!, {r1}
+        ("4-byte store", bytes([0x06, 0xC0]), 0x20000001, 0x20000001),  # stm r0!, {r1, r2}
+    ],
 )
-def test_an_unaligned_access_is_a_hardfault_naming_the_address(what: str, op: bytes, address: int) -> None:
-    """ARMv6-M has no unaligned access: `ldr r1, [r0]` / `strh r1, [r0]` at an odd address fault."""
-    chip = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", address))
+def test_an_unaligned_access_is_a_hardfault_naming_the_address(
+    what: str, op: bytes, pointer: int, address: int
+) -> None:
+    """ARMv6-M has no unaligned access: a halfword or word load or store (any addressing form)
+    at an address that is not a multiple of its size faults, naming that address."""
+    chip = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", pointer))
     chip.run(0.001)
     assert chip.core.faults, f"the unaligned {what} went through"
     assert f"unaligned {what} at {address:#010x}" in chip.core.faults[0]
-    aligned = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", address & ~3))
+    aligned = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", pointer & ~3))
     aligned.run(0.001)
     assert aligned.core.faults == []
+
+
+def test_an_unaligned_store_does_not_reach_memory() -> None:
+    """The faulting store is not performed (the fault is taken before it, as on the chip)."""
+    chip = _probe(_LDR_R0_DATA + bytes([0x01, 0x60]) + _SPIN, struct.pack("<I", 0x20000101))  # str r1, [r0]
+    before = bytes(chip.core.uc.mem_read(0x20000100, 8))
+    chip.run(0.001)
+    assert chip.core.faults and bytes(chip.core.uc.mem_read(0x20000100, 8)) == before
 
 
 def test_flash_ignores_plain_stores_and_reads_erased_past_the_image() -> None:

@@ -298,7 +298,7 @@ class CortexM0:
         self._regions: list[tuple[int, int, bytes]] = []
         self._registers: dict[int, Registers] = {}
         self._mmio_callbacks: list[tuple[object, object]] = []
-        self._alignment: list[Unaligned] = []
+        self._alignment = Unaligned(self.uc) if check_alignment else None
         self._hook_error: BaseException | None = None
         self.irq_lines: dict[int, Callable[[], bool]] = {}
         """Level-sensitive interrupt lines by IRQ number (the peripherals' request outputs)."""
@@ -367,8 +367,8 @@ class CortexM0:
         self.uc.mem_write(base, image)
         if read_only:
             self.uc.hook_add(UC_HOOK_MEM_WRITE_PROT, self._ignored_store, begin=base, end=base + size - 1)
-        if self.check_alignment:
-            self._alignment.append(Unaligned(self.uc, base, base + size - 1))
+        if self._alignment is not None:
+            self._alignment.add(base, base + size - 1, code=read_only)
 
     def _ignored_store(self, uc: Uc, access: int, address: int, size: int, value: int, data: object) -> bool:
         """A store to read-only memory: ignored (the engine then goes on with the next instruction)."""
@@ -497,6 +497,8 @@ class CortexM0:
                 image[address - base : address - base + len(data)] = data
                 self._regions[i] = (base, size, bytes(image))
                 self.uc.mem_write(address, data)
+                if self._alignment is not None:
+                    self._alignment.forget()
                 return
         raise ValueError(f"{len(data)} bytes at {address:#010x} fall outside mapped memory")
 
@@ -577,9 +579,9 @@ class CortexM0:
         if self._hook_error is not None:
             error, self._hook_error = self._hook_error, None
             raise error
-        for check in self._alignment:
-            if check.hits():
-                self._trap = self._trap or check.take()
+        check = self._alignment
+        if check is not None and check.hits():
+            self._trap = self._trap or check.take()
         # PC and what an exception entry stacks, in one call: a core that sleeps next keeps them
         state = self._after_regs.read()
         self._pc, self._state = state[0], state[1:]
