@@ -147,16 +147,19 @@ class RegisterBatch:
         base = ctypes.addressof(self._values)
         self._ptrs = (ctypes.c_void_p * n)(*(base + 8 * i for i in range(n)))
         self._n = ctypes.c_int(n)
+        # The values as bytes, packed and unpacked in one call: a ctypes array's items one by
+        # one cost several times more.
+        self._bytes = memoryview(self._values).cast("B")
+        self._layout = struct.Struct(f"<{n}Q")
 
     def read(self) -> list[int]:
         status = self._uc._do_reg_read_batch(self._ids, self._ptrs, self._n)
         if status:
             raise UcError(status)
-        return list(self._values)
+        return list(self._layout.unpack_from(self._bytes))
 
     def write(self, values: Sequence[int]) -> None:
-        for i, v in enumerate(values):
-            self._values[i] = v & 0xFFFFFFFF
+        self._layout.pack_into(self._bytes, 0, *[v & 0xFFFFFFFF for v in values])
         status = self._uc._do_reg_write_batch(self._ids, self._ptrs, self._n)
         if status:
             raise UcError(status)
