@@ -125,6 +125,10 @@ class _Paced:
     """The longest wall-clock gap between two TELEM frames."""
     lag_frames: float
     """SET_TARGETS sent but not yet acknowledged in TELEM, the median over the run."""
+    cpu_share: float
+    """CPU s per wall-clock s this process (the board's thread and its host) got."""
+    load: float
+    """The machine's one-minute load average at the end (the two busy processes included)."""
 
 
 def _paced_loaded(seconds: float) -> _Paced:
@@ -138,7 +142,7 @@ def _paced_loaded(seconds: float) -> _Paced:
         with _busy(2, seconds + 2.0):
             time.sleep(0.5)  # let the spinners start
             port.reset_input_buffer()
-            emu0, t0 = board.time_s(), time.monotonic()
+            emu0, t0, cpu0 = board.time_s(), time.monotonic(), time.process_time()
             seq, next_send, acked = 1, t0, 0
             telem_at: list[float] = []
             lags: list[int] = []
@@ -155,12 +159,16 @@ def _paced_loaded(seconds: float) -> _Paced:
                         lags.append(seq - acked)
             wall = time.monotonic() - t0
             emulated = board.time_s() - emu0
+            cpu = time.process_time() - cpu0
+            load = os.getloadavg()[0]
     gaps = [b - a for a, b in itertools.pairwise(telem_at)] or [wall]
     return _Paced(
         realtime=emulated / wall,
         telem_hz=len(telem_at) / wall,
         max_gap_ms=1e3 * max(gaps),
         lag_frames=float(statistics.median(lags)) if lags else float("inf"),
+        cpu_share=cpu / wall,
+        load=load,
     )
 
 
@@ -234,5 +242,17 @@ def run(leg: Leg, *, quick: bool) -> list[Figure]:
             "paced board under that load: SET_TARGETS not yet acknowledged in TELEM (median)",
             paced.lag_frames,
             "frames",
+        ),
+        Figure(
+            "emu_paced_cpu_share_loaded",
+            "paced board under that load: CPU s per wall-clock s its process got (board and host)",
+            paced.cpu_share,
+            "core",
+        ),
+        Figure(
+            "emu_paced_load_average",
+            "paced board under that load: the machine's load average (the two busy processes in it)",
+            paced.load,
+            "",
         ),
     ]
