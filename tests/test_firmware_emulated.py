@@ -482,11 +482,12 @@ def test_an_unaligned_access_is_a_hardfault_naming_the_address(
     what: str, op: bytes, pointer: int, address: int
 ) -> None:
     """ARMv6-M has no unaligned access: a halfword or word load or store (any addressing form)
-    at an address that is not a multiple of its size faults, naming that address."""
+    at an address that is not a multiple of its size faults, naming that address and the
+    instruction's (the fault is taken before it runs)."""
     chip = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", pointer))
     chip.run(0.001)
     assert chip.core.faults, f"the unaligned {what} went through"
-    assert f"unaligned {what} at {address:#010x}" in chip.core.faults[0]
+    assert chip.core.faults[0] == f"unaligned {what} at {address:#010x} at pc 0x08000102"
     aligned = _probe(_LDR_R0_DATA + op + _SPIN, struct.pack("<I", pointer & ~3))
     aligned.run(0.001)
     assert aligned.core.faults == []

@@ -1,12 +1,17 @@
 """The Cortex-M0+'s alignment rule on the emulated core: memcheck.c, built once with the host's
-C compiler and installed as a unicorn memory hook.
+C compiler and installed as a unicorn code hook.
 
 Unicorn does not fault an unaligned halfword or word access on the M0 (QEMU 5 checks alignment
-only for exclusive accesses); ARMv6-M HardFaults on every one. A hook in Python would run on
-every load and store and halve the emulator's speed (measured: 4.4 -> 2.0 emulated s per CPU s
-at 50 Hz SET_TARGETS), so the check is a few lines of C, compiled into the user's own cache folder
-(`$XDG_CACHE_HOME/antleg`, never a shared one: a library loaded from it runs as the user), keyed by
-the source's hash. Without a C compiler the same check runs in Python, at that cost.
+only for exclusive accesses); ARMv6-M HardFaults on every one. The check looks at instructions,
+not accesses: before each load or store runs, the hook works out its address from the registers
+and the Thumb encoding, and stops the engine before an unaligned one (the store never lands, as
+on the chip). A memory hook, the obvious way, costs every access some 400 ns even in C (unicorn
+recovers the guest PC for each access it hands a hook: measured, 17-24 % of the emulator's time
+at 50 Hz SET_TARGETS, 320 000 accesses per emulated second); the code hook costs a few per cent.
+The C is compiled into the user's own cache folder (`$XDG_CACHE_HOME/antleg`, never a shared one:
+a library loaded from it runs as the user), keyed by the source's hash. Without a C compiler the
+check is a memory hook in Python, at half the emulator's speed; it sees the access itself, so an
+unaligned store there lands before the fault.
 """
 
 from __future__ import annotations
