@@ -38,6 +38,7 @@ from __future__ import annotations
 import ctypes
 import struct
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from unicorn import (
     UC_ARCH_ARM,
@@ -126,6 +127,30 @@ _FRAME_REGS = (
 )
 _FRAME = struct.Struct("<8I")
 
+_HELD = ctypes.PyDLL(_uclib._name)
+
+
+def _holding_the_gil(name: str) -> Any:
+    """The engine's function `name`, called without letting go of the GIL.
+
+    The binding's calls let go of it and take it back, and so does every callback into Python
+    from inside `uc_emu_start`: tens of thousands of handovers per emulated second. Beside a
+    second thread (the board's host, in the bridge's process) on a loaded machine each one may
+    wait for that thread to be scheduled again. Held, the interpreter still hands the GIL over
+    at its switch interval, from inside the callbacks.
+    """
+    fn = getattr(_HELD, name)
+    binding = getattr(_uclib, name)
+    fn.argtypes, fn.restype = binding.argtypes, binding.restype
+    return fn
+
+
+_EMU_START = _holding_the_gil("uc_emu_start")
+_REG_READ_BATCH = _holding_the_gil("uc_reg_read_batch")
+_REG_WRITE_BATCH = _holding_the_gil("uc_reg_write_batch")
+_MEM_READ = _holding_the_gil("uc_mem_read")
+_MEM_WRITE = _holding_the_gil("uc_mem_write")
+
 ReadHook = Callable[[int, int], None]
 """(address, size) before a read: write memory to set what the firmware will read."""
 WriteHook = Callable[[int, int, int], None]
@@ -141,7 +166,7 @@ class RegisterBatch:
 
     def __init__(self, uc: Uc, ids: Sequence[int]) -> None:
         n = len(ids)
-        self._uc = uc
+        self._uch = uc._uch
         self._ids = (ctypes.c_int * n)(*ids)
         self._values = (ctypes.c_uint64 * n)()
         base = ctypes.addressof(self._values)
@@ -153,14 +178,14 @@ class RegisterBatch:
         self._layout = struct.Struct(f"<{n}Q")
 
     def read(self) -> list[int]:
-        status = self._uc._do_reg_read_batch(self._ids, self._ptrs, self._n)
+        status = _REG_READ_BATCH(self._uch, self._ids, self._ptrs, self._n)
         if status:
             raise UcError(status)
         return list(self._layout.unpack_from(self._bytes))
 
     def write(self, values: Sequence[int]) -> None:
         self._layout.pack_into(self._bytes, 0, *[v & 0xFFFFFFFF for v in values])
-        status = self._uc._do_reg_write_batch(self._ids, self._ptrs, self._n)
+        status = _REG_WRITE_BATCH(self._uch, self._ids, self._ptrs, self._n)
         if status:
             raise UcError(status)
 
@@ -272,16 +297,17 @@ class CortexM0:
 
     Device registers are unicorn MMIO windows served from Python (`Registers`): only accesses
     to them call back, through callbacks of our own (the binding's wrappers cost a third of an
-    access). The one memory hook is the alignment check (`memcheck`, in C): unicorn takes every
-    access to a hooked page through it at some 400 ns, which is why it is optional.
+    access). The alignment check (`memcheck`, in C) is a code hook that looks at each load and
+    store instruction before it runs: a memory hook would cost every access some 400 ns (unicorn
+    recovers the guest PC for each one it hands a hook).
 
     Args:
         hclk_hz: the core clock, asked for at every slice (the chip's RCC sets it).
         cpi: cycles per instruction (see `CPI`).
         on_reset_request: called when the firmware writes SYSRESETREQ to AIRCR.
         check_alignment: HardFault an unaligned halfword or word access to memory, as ARMv6-M
-            does (`memcheck`; with it unicorn takes every load and store through a hook, which
-            costs the emulator some 15 % of its speed). Register windows always check.
+            does (`memcheck`: a few per cent of the emulator's speed). Register windows always
+            check.
     """
 
     def __init__(
@@ -574,11 +600,15 @@ class CortexM0:
         n = int((end - self.time_s) * hclk / self.cpi)
         n = 1 if n < 1 or waiting else n if n < self._slice else self._slice
         self._trap = None
-        try:
-            # `until` = 0 never comes: the firmware runs from flash at 0x08000000.
-            self.uc.emu_start(self._pc | 1, 0, 0, n)
-        except UcError as exc:
-            self._trap = self._trap or f"{exc}"
+        uc = self.uc
+        uc._hook_exception = None  # what the binding's own hooks (`hook_add`) raised
+        # `until` = 0 never comes: the firmware runs from flash at 0x08000000.
+        status = _EMU_START(uc._uch, self._pc | 1, 0, 0, n)
+        if status:
+            self._trap = self._trap or f"{UcError(status)}"
+        elif uc._hook_exception is not None:
+            error, uc._hook_exception = uc._hook_exception, None
+            raise error
         if self._hook_error is not None:
             error, self._hook_error = self._hook_error, None
             raise error
@@ -747,9 +777,8 @@ class CortexM0:
             sp -= 4
             xpsr |= 1 << 9
         sp -= _FRAME.size
-        try:
-            uc.mem_write(sp, _FRAME.pack(*regs, self._pc, xpsr))
-        except UcError:  # no RAM where SP points: the core cannot stack and locks up
+        frame = _FRAME.pack(*regs, self._pc, xpsr)
+        if _MEM_WRITE(uc._uch, sp, frame, _FRAME.size):  # no RAM where SP points: the core cannot stack
             self.lock_up(f"lockup: exception {exc} cannot push its frame at sp {sp:#010x}")
             return
         lr = EXC_RETURN_HANDLER if self.active else EXC_RETURN_THREAD
@@ -797,7 +826,7 @@ class CortexM0:
             self.time_s -= ENTRY_CYCLES / self._hclk / 2  # the chain costs less than both
             self._chain(best[1], exc_return)
             return
-        status = _uclib.uc_mem_read(uc._uch, sp, self._frame_buf, _FRAME.size)
+        status = _MEM_READ(uc._uch, sp, self._frame_buf, _FRAME.size)
         if status:
             self.active.append(returning)
             self._trap = f"exception return cannot read its frame at sp {sp:#010x}"
