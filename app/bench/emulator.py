@@ -10,7 +10,9 @@ instructions run per emulated second is a figure too.
 
 Last, the board as a host sees it: the emulated board behind its pty, paced to real time, with
 two CPU-bound processes beside it and a host in this process streaming SET_TARGETS at 50 Hz: it
-must keep real time (0.95 or more) and its TELEM at 45 Hz or more in wall-clock time.
+must keep real time (0.95 or more) and its TELEM at 45 Hz or more in wall-clock time. Whether it
+can depends on the CPU it gets, so the share of a core its process got and the machine's load
+average are reported beside those figures.
 """
 
 from __future__ import annotations
