@@ -351,9 +351,7 @@ def test_the_pages_see_the_walk_at_the_display_rate_the_boards_every_tick(app: H
         ws.queue_message, app.hardware.show = real_queue, real_hardware  # type: ignore[method-assign]
         app.controller.reset_pose()
     rate = len(sent) / span
-    print(
-        f"walking: {ticks / span:.0f} ticks/s, {draws / span:.1f} frames/s, {rate:.0f} messages/s"
-    )
+    print(f"walking: {ticks / span:.0f} ticks/s, {draws / span:.1f} frames/s, {rate:.0f} messages/s")
     assert draws <= DISPLAY_HZ * span + 1, (draws, span)
     assert draws >= 2  # and the walk is drawn
     # The boards take every tick, at the clock's rate (one tick may fall either side of the window).
@@ -375,3 +373,33 @@ def test_a_taken_port_is_one_line(capsys) -> None:
         assert main(["hexapod", "--port", str(port)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(port) in err and "Traceback" not in err
+
+
+def test_the_physics_is_drawn_at_the_display_rate_while_it_steps_every_tick(app: HexapodApp) -> None:
+    """The Physics view steps MuJoCo at the gait clock's rate; a page sent every step (50 a
+    second, each a full robot) would fall behind as it did with the walk: it sees the simulated
+    robot at `DISPLAY_HZ` at most, and the newest state is what it is sent."""
+    app.controller.reset_pose()
+    ws = app.server._websock_server
+    sent: list[object] = []
+    real_queue = ws.queue_message
+    ws.queue_message = lambda m: (sent.append(m), real_queue(m))[1]  # type: ignore[method-assign]
+    try:
+        app.physics.set_active(True)
+        wait(lambda: app.physics._ticks > 5, "the physics")
+        ticks, began = app.physics._ticks, time.monotonic()
+        sent.clear()
+        time.sleep(2.0)
+        span, ticks = time.monotonic() - began, app.physics._ticks - ticks
+        # One link batch's instance update a frame (the body's own pose may not change).
+        link = app.scene.batches[0].name
+        draws = sum(
+            getattr(m, "name", "") == link and type(m).__name__ == "SceneNodeUpdateMessage" for m in sent
+        )
+    finally:
+        ws.queue_message = real_queue  # type: ignore[method-assign]
+        app.physics.set_active(False)
+        app.controller.reset_pose()
+    print(f"physics: {ticks / span:.0f} steps/s, {draws / span:.1f} frames/s")
+    assert ticks >= 2 and draws >= 2  # it steps, and it is drawn
+    assert draws <= DISPLAY_HZ * span + 1, (draws, ticks, span)

@@ -36,17 +36,13 @@ from app.viewer.hexapod.hardware import HexHardwarePanel
 from app.viewer.hexapod.links import LinkChain
 from app.viewer.hexapod.panels import GaitPanel, PlotPanel, PosePanel, StatusPanel
 from app.viewer.hexapod.physics import PhysicsView
-from app.viewer.hexapod.scene import HexapodScene, ScenePose
+from app.viewer.hexapod.scene import DISPLAY_HZ, DISPLAY_PERIOD_S, HexapodScene, ScenePose
 from app.viewer.pacing import Pacer
 from app.viewer.panels.view import lens, set_camera
 from app.viewer.scene import MM
 
 __all__ = ["DISPLAY_HZ", "DISPLAY_PERIOD_S", "HexapodApp", "mount_matrices"]
 
-DISPLAY_PERIOD_S = 0.05
-"""How long a gait tick's frame waits for newer ones before the pages see it."""
-DISPLAY_HZ = 1.0 / DISPLAY_PERIOD_S
-"""The most frames a second the pages are sent while the robot walks (the gait clock runs faster)."""
 TICK_SOURCES = frozenset({"tick"})
 """The frames that come as a stream: the gait clock's."""
 

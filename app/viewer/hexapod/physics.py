@@ -14,6 +14,9 @@ Features:
   at 1.2 s: belly on the ground")
 - a restart button that assembles the robot again where the walker stands
 
+The physics steps every tick; the pages see it at `DISPLAY_HZ` at most, as they see the walk
+(a software-rendered page busy with frames takes an E-STOP click late).
+
 `app.viewer.hexapod.simrecording` draws a simulated walk the same way into a `.viser` file.
 """
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import collections.abc
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -37,7 +41,7 @@ from app.physics.sim import SimulationDiverged, Simulator
 from app.physics.walk import FALL_TILT, dynamic_margin
 from app.viewer.hexapod.clock import Clock
 from app.viewer.hexapod.controller import HexapodController, HexFrame
-from app.viewer.hexapod.scene import MARGIN_COLOURS, HexapodScene, ScenePose, hex_colour
+from app.viewer.hexapod.scene import DISPLAY_PERIOD_S, MARGIN_COLOURS, HexapodScene, ScenePose, hex_colour
 from app.viewer.scene import MM
 
 __all__ = [
@@ -239,6 +243,8 @@ class PhysicsView:
         self._history: collections.deque[tuple[float, float, float]] = collections.deque(maxlen=2000)
         self._ticks = 0
         self._busy_s = 0.0
+        self._drawn_at = -math.inf
+        """When (monotonic s) the simulated robot was last drawn."""
         self._pace: collections.deque[tuple[float, float]] = collections.deque()
         """(wall s, simulated s) at each status update over the last `RATE_WINDOW_S`."""
         gui = server.gui
@@ -293,6 +299,7 @@ class PhysicsView:
                 self.fell, self.error = "", ""
                 self._history.clear()
                 self._ticks, self._busy_s = 0, 0.0
+                self._drawn_at = -math.inf
                 self._pace.clear()
                 self._pace.append((time.monotonic(), self.sim.time))
                 self.drawing.visible = True
@@ -334,9 +341,12 @@ class PhysicsView:
                 self.fell = f"FELL at {sim.time:.2f} s: belly on the ground"
             elif abs(pose.roll) > FALL_TILT or abs(pose.pitch) > FALL_TILT:
                 self.fell = f"FELL at {sim.time:.2f} s: tipped over"
-        with self.server.atomic():
-            self.scene.show(scene_pose_of(sim, dynamic))
-            self.drawing.show(tick.pose, tick.solution.inputs, feet, forces, sim.saturated())
+        now = time.monotonic()
+        if now - self._drawn_at >= DISPLAY_PERIOD_S:
+            self._drawn_at = now
+            with self.server.atomic():
+                self.scene.show(scene_pose_of(sim, dynamic))
+                self.drawing.show(tick.pose, tick.solution.inputs, feet, forces, sim.saturated())
         self._history.append((sim.time, float(tick.stability.margin), dynamic))
         if self._ticks % STATUS_EVERY == 0:
             self._show_status(sim)

@@ -40,10 +40,22 @@ from app.hexapod.stability import support_polygon
 from app.viewer.hexapod.links import LinkChain, LinkMesh, mirrored_mesh
 from app.viewer.scene import MM
 
-__all__ = ["MARGIN_COLOURS", "HexapodScene", "ScenePose", "hex_colour", "margin_colour"]
+__all__ = [
+    "DISPLAY_HZ",
+    "DISPLAY_PERIOD_S",
+    "MARGIN_COLOURS",
+    "HexapodScene",
+    "ScenePose",
+    "hex_colour",
+    "margin_colour",
+]
 
 Array = npt.NDArray[np.float64]
 
+DISPLAY_PERIOD_S = 0.05
+"""The shortest time between two drawn frames of a moving robot (the walk, the physics)."""
+DISPLAY_HZ = 1.0 / DISPLAY_PERIOD_S
+"""The most frames a second the pages are sent while the robot moves (its clocks run faster)."""
 UNREACHABLE = (225, 45, 45)
 """Tint of every link of a leg whose pose cannot be reached."""
 PLATE = (120, 126, 138)
