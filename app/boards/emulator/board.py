@@ -4,8 +4,11 @@ Like `app.boards.simboard.SimBoard`, the board sits on the master end of a pseud
 (`os.openpty` + `tty.setraw`) and the slave end is a path `serial.Serial` opens like a real
 port. A thread moves bytes between the pty and USART1 and runs the chip in chunks of emulated
 time, paced so that emulated time keeps up with real time (`pace=1.0`) or runs as fast as the
-host allows (`pace=None`). If the emulator is slower than real time, emulated time simply runs
-slower: the firmware then sees the host's frames arrive further apart than they were sent.
+host allows (`pace=None`). Bytes from the host reach USART1 at the emulated time their wall-clock
+arrival maps to, so a board that falls behind for a moment (a busy machine) catches up by running
+unpaced, and the firmware still sees the host's frames as far apart as they were sent, never
+bunched (a bunch would cost it more work just when it has the least time). A board more than
+`_MAX_LAG_S` behind gives up that much: emulated time dilates instead.
 
 Example:
     >>> with EmulatedBoard(build_elf()) as board:
@@ -16,6 +19,7 @@ Example:
 from __future__ import annotations
 
 import bisect
+import collections
 import contextlib
 import dataclasses
 import select
@@ -141,6 +145,8 @@ class EmulatedBoard(PtyBoard):
         self._held: bytearray | None = None
         self._tx_pending = b""
         self._real_s = 0.0
+        self._inbox: collections.deque[tuple[float, bytes]] = collections.deque()
+        """(emulated time due, bytes) read from the host, not yet at USART1."""
 
     # ------------------------------------------------------------------ lifecycle
     _thread_name = "emulated-board"
@@ -259,6 +265,7 @@ class EmulatedBoard(PtyBoard):
         with self.lock:
             self._pty.plug()
             self._tx_pending = b""
+            self._inbox.clear()
             self.chip.usart1.set_connected(True)
 
     def _unplug(self) -> None:
@@ -266,6 +273,7 @@ class EmulatedBoard(PtyBoard):
             self._pty.unplug()
             self._stalled = False
             self._tx_pending = b""
+            self._inbox.clear()  # bytes on the wire when the cable came out are lost
             self.chip.usart1.set_connected(False)  # RX undriven: what PB7's pull makes of it
 
     def _write_host(self, data: bytes) -> None:
@@ -280,28 +288,52 @@ class EmulatedBoard(PtyBoard):
         with self.lock:
             emu0 = self.chip.core.time_s
         started = real0
+        inbox = self._inbox
         while not self._stopping.is_set():
             with self.lock:
+                chip = self.chip
                 master = self._pty.master if not self._stalled else None
                 if master is not None:
                     data = self._pty.read()
                     if data and self._held is not None:
                         self._held += data
                     elif data:
-                        self.chip.usart1.feed(data)
-                self.chip.run(CHUNK_S)
-                now_emu = self.chip.core.time_s
-                self._write_host(self.chip.usart1.take_tx(now_emu))
-                if now_emu < emu0:  # a power cycle restarted the clock
+                        # Due when emulated time reaches the moment they came in (now, mapped
+                        # by the pacing); a board ahead of real time takes them at once.
+                        due = chip.core.time_s
+                        if self.pace is not None:
+                            due = max(due, emu0 + (time.monotonic() - real0) * self.pace)
+                        inbox.append((due, data))
+                while inbox and inbox[0][0] <= chip.core.time_s:
+                    chip.usart1.feed(inbox.popleft()[1])
+                run_s = CHUNK_S
+                if inbox:  # stop where the next bytes are due
+                    run_s = min(run_s, max(inbox[0][0] - chip.core.time_s, 0.0))
+                chip.run(run_s)
+                now_emu = chip.core.time_s
+                self._write_host(chip.usart1.take_tx(now_emu))
+                if now_emu < emu0:  # a power cycle restarted the clock: what is waiting is due now
                     real0, emu0 = time.monotonic(), now_emu
+                    self._shift_inbox(now_emu, float("inf"))
             now = time.monotonic()
             self._real_s = now - started
             if self.pace is None:
                 continue
             ahead = (now_emu - emu0) / self.pace - (now - real0)
             if ahead < -_MAX_LAG_S:
+                # Too far behind to catch up: give up the lag (emulated time dilates), and the
+                # bytes waiting keep their spacing from the new reference.
+                with self.lock:
+                    self._shift_inbox(now_emu, -ahead * self.pace)
                 real0, emu0 = now, now_emu
             elif ahead > 0:
                 fds = [self._wake_r] + ([master] if master is not None else [])
                 with contextlib.suppress(OSError, ValueError):
                     self._woken(select.select(fds, [], [], ahead)[0])
+            # Behind: no sleep, the next chunk runs at once (catching up).
+
+    def _shift_inbox(self, now_emu: float, by_s: float) -> None:
+        """Bring the bytes waiting `by_s` earlier in emulated time, none before `now_emu`."""
+        shifted = [(max(due - by_s, now_emu), data) for due, data in self._inbox]
+        self._inbox.clear()
+        self._inbox.extend(shifted)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import ctypes
 import struct
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from unicorn import (
@@ -60,7 +61,7 @@ from unicorn.unicorn_py3.unicorn import MMIO_WRITE_CFUNC as _MMIO_WRITE
 from unicorn.unicorn_py3.unicorn import uc_hook_h as _uc_hook_h
 from unicorn.unicorn_py3.unicorn import uclib as _uclib
 
-from app.boards.emulator.memcheck import Unaligned
+from app.boards.emulator.memcheck import Unaligned, native_library
 
 __all__ = [
     "CPI",
@@ -126,6 +127,7 @@ _FRAME_REGS = (
     arm.UC_ARM_REG_LR,
 )
 _FRAME = struct.Struct("<8I")
+_REGISTERS_C = Path(__file__).with_name("registers.c")
 
 _HELD = ctypes.PyDLL(_uclib._name)
 
@@ -190,6 +192,28 @@ class RegisterBatch:
             raise UcError(status)
 
 
+class _Window(ctypes.Structure):
+    """registers.c's `struct window`."""
+
+    _fields_ = [
+        ("words", ctypes.c_void_p),
+        ("plain", ctypes.c_void_p),
+        ("gate", ctypes.c_void_p),
+        ("gate_bit", ctypes.c_uint32),
+        ("words_n", ctypes.c_uint32),
+        ("read", ctypes.c_void_p),
+    ]
+
+
+def _gate_address(gate: tuple[memoryview, int, int] | None) -> int | None:
+    """The address of the clock enable word a gate names (its bytes stay put: a bytearray with a
+    view on it is never resized)."""
+    if gate is None:
+        return None
+    words, index, _bit = gate
+    return ctypes.addressof(ctypes.c_uint32.from_buffer(words, 4 * index))
+
+
 BadAccess = Callable[[int, str], None]
 """(address, "read" or "write") of an access to a register the model does not have."""
 
@@ -218,8 +242,7 @@ class Registers:
         self.words = words
         self.clocked = clocked
         self.on_bad: BadAccess | None = None
-        self.gate: tuple[memoryview, int, int] | None = None
-        """(words, index, bit): the clock enable bit, where `clocked` would look it up (faster)."""
+        self._gate: tuple[memoryview, int, int] | None = None
         image = bytearray(size)
         for address, value in reset.items():
             image[address - base : address - base + 4] = value.to_bytes(4, "little")
@@ -228,12 +251,51 @@ class Registers:
         self._w = memoryview(self.mem).cast("I")  # the same bytes as words (hosts are little-endian)
         self._readers: dict[int, ReadHook] = {}
         self._writers: dict[int, WriteHook] = {}
+        # Per word, whether a read only returns the held word (it exists, no read hook runs):
+        # registers.c answers those without calling back into Python.
+        self._plain = (ctypes.c_uint8 * (size // 4))()
+        self._window: _Window | None = None
+        self._mark_plain()
+
+    @property
+    def gate(self) -> tuple[memoryview, int, int] | None:
+        """(words, index, bit): the clock enable bit, where `clocked` would look it up (faster)."""
+        return self._gate
+
+    @gate.setter
+    def gate(self, gate: tuple[memoryview, int, int] | None) -> None:
+        self._gate = gate
+        if self._window is not None:
+            self._window.gate, self._window.gate_bit = _gate_address(gate), gate[2] if gate else 0
+
+    def _mark_plain(self) -> None:
+        words, readers, base = self.words, self._readers, self.base
+        for i in range(len(self._plain)):
+            address = base + 4 * i
+            plain = (words is None or address in words) and address not in readers and self.clocked is None
+            self._plain[i] = plain
+
+    def native_window(self, read: object) -> _Window:
+        """The window as registers.c sees it, `read` (the Python read callback) for what is not
+        plain; kept alive here as long as the window."""
+        gate = self._gate
+        self._window = _Window(
+            words=ctypes.addressof((ctypes.c_uint32 * (self.size // 4)).from_buffer(self.mem)),
+            plain=ctypes.addressof(self._plain),
+            gate=_gate_address(gate),
+            gate_bit=gate[2] if gate else 0,
+            words_n=self.size // 4,
+            read=ctypes.cast(read, ctypes.c_void_p).value,
+        )
+        self._window_read = read
+        return self._window
 
     def reset(self) -> None:
         self.mem[:] = self._reset_image
 
     def on_read(self, begin: int, end: int, fn: ReadHook) -> None:
         self._readers.update(dict.fromkeys(range(begin & ~3, end, 4), fn))
+        self._mark_plain()
 
     def on_write(self, begin: int, end: int, fn: WriteHook) -> None:
         self._writers.update(dict.fromkeys(range(begin & ~3, end, 4), fn))
@@ -452,7 +514,12 @@ class CortexM0:
 
         callbacks = (_MMIO_READ(read), _MMIO_WRITE(write))
         self._mmio_callbacks.append(callbacks)  # kept alive as long as the engine
-        status = _uclib.uc_mmio_map(uc._uch, regs.base, regs.size, callbacks[0], 0, callbacks[1], 0)
+        reader, user = callbacks[0], 0
+        lib = native_library(_REGISTERS_C)
+        if lib is not None:  # plain reads in C, the rest through `read`
+            reader = ctypes.cast(lib.registers_read, _MMIO_READ)
+            user = ctypes.addressof(regs.native_window(callbacks[0]))
+        status = _uclib.uc_mmio_map(uc._uch, regs.base, regs.size, reader, user, callbacks[1], 0)
         if status:
             raise UcError(status)
 

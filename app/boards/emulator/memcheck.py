@@ -31,7 +31,7 @@ from unicorn import arm_const as arm
 from unicorn.unicorn_py3.unicorn import uc_hook_h
 from unicorn.unicorn_py3.unicorn import uclib as _uclib
 
-__all__ = ["Unaligned"]
+__all__ = ["Unaligned", "native_library"]
 
 SOURCE = Path(__file__).with_name("memcheck.c")
 
@@ -80,27 +80,33 @@ def _cache_dir() -> Path | None:
 
 
 @functools.cache
-def _library() -> ctypes.CDLL | None:
-    """memcheck.c as a shared library (built on first use), or None without a C compiler."""
-    source = SOURCE.read_bytes()
-    digest = hashlib.sha256(source).hexdigest()[:16]
+def native_library(source: Path) -> ctypes.CDLL | None:
+    """A C file beside this one as a shared library (built on first use, into the user's own
+    cache folder, keyed by the source's hash), or None without a C compiler."""
+    text = source.read_bytes()
+    digest = hashlib.sha256(text).hexdigest()[:16]
     cache = _cache_dir()
     if cache is None:
         return None
-    lib = cache / f"memcheck-{digest}.so"
+    lib = cache / f"{source.stem}-{digest}.so"
     if not _ours(lib):
         cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
         if cc is None:
             return None
         tmp = lib.with_name(f"{lib.name}.{os.getpid()}.tmp")
         flags = ["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC"]
-        result = subprocess.run([cc, *flags, str(SOURCE), "-o", str(tmp)], capture_output=True, text=True)
+        result = subprocess.run([cc, *flags, str(source), "-o", str(tmp)], capture_output=True, text=True)
         if result.returncode != 0:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
             return None
         os.replace(tmp, lib)  # atomic: a second process building at once loses nothing
     return ctypes.CDLL(str(lib))
+
+
+def _library() -> ctypes.CDLL | None:
+    """memcheck.c as a shared library, or None without a C compiler."""
+    return native_library(SOURCE)
 
 
 class Unaligned:

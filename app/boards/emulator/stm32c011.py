@@ -180,7 +180,9 @@ class Usart:
             words=_words(base, _USART_WORDS),
         )
         self.regs.gate = (chip.rcc._w, _RCC_APBENR2 >> 2, _USART1EN)  # the clock enable bit
-        self.regs.on_read(base + _ISR, base + _ISR + 4, self._isr_read)
+        # ISR is kept as it reads (`_sync_isr` after each change), so a read of it runs no
+        # Python (registers.c answers it); a write to it (read-only) is put right again.
+        self.regs.on_write(base + _ISR, base + _ISR + 4, self._isr_written)
         self.regs.on_write(base + _TDR, base + _TDR + 4, self._tdr_write)
         self.regs.on_read(base + _RDR, base + _RDR + 4, self._rdr_read)
         self.regs.on_write(base + _ICR, base + _ICR + 4, self._icr_write)
@@ -220,6 +222,7 @@ class Usart:
         self._tdr: int | None = None
         self._shift_end_s: float | None = None
         self.tx.clear()
+        self._sync_isr()
 
     def reg(self, offset: int) -> int:
         return self.regs.word(self.base + offset)
@@ -276,6 +279,7 @@ class Usart:
                     self.ignored_writes += 1
                 self._set(offset, held)
         self._config[offset] = self.reg(offset)
+        self._sync_isr()
         self.changed()
 
     def changed(self) -> None:
@@ -316,8 +320,12 @@ class Usart:
             return False
         return bool(cr1 & _TXEIE or (cr1 & _TCIE and self._shift_end_s is None))
 
-    def _isr_read(self, address: int, size: int) -> None:
-        self._set(_ISR, self._isr())
+    def _sync_isr(self) -> None:
+        """ISR's TEACK, REACK, TXE and TC as CR1, TDR and the shift register now make them."""
+        self._w[_ISR >> 2] = self._isr()
+
+    def _isr_written(self, address: int, size: int, value: int) -> None:
+        self._sync_isr()
 
     def _tdr_write(self, address: int, size: int, value: int) -> None:
         if not self.enabled(_TE):
@@ -327,6 +335,7 @@ class Usart:
             self.tx_overwritten += 1  # TXE was low: the byte waiting in TDR is replaced
         self._tdr = value & 0xFF
         self._load_shift(self.chip.core.time_s)
+        self._sync_isr()
 
     def _load_shift(self, now: float) -> None:
         """TDR into the shift register if that is free: the byte goes on the wire."""
@@ -434,9 +443,11 @@ class Usart:
                 else:  # a spurious start bit: some byte, its stop bit as likely wrong as right
                     self.deliver(noise.randrange(256), error=noise.random() < 0.5)
             self._next_noise(self._noise_next_s or now)
-        while self._shift_end_s is not None and now >= self._shift_end_s:
-            end, self._shift_end_s = self._shift_end_s, None
-            self._load_shift(end)  # back to back: the next byte starts as the last one ends
+        if self._shift_end_s is not None and now >= self._shift_end_s:
+            while self._shift_end_s is not None and now >= self._shift_end_s:
+                end, self._shift_end_s = self._shift_end_s, None
+                self._load_shift(end)  # back to back: the next byte starts as the last one ends
+            self._sync_isr()
         while self.rx_queue and self._rx_next_s is not None and now >= self._rx_next_s:
             self.deliver(self.rx_queue.pop(0))
             self._rx_next_s += 10.0 / self.line_baud

@@ -1,0 +1,56 @@
+"""Register reads served in C (registers.c) behave exactly as the Python path they short-cut."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("unicorn")
+
+from app.boards.emulator import board, cortexm
+from app.boards.emulator.elf import load_segments
+from app.boards.emulator.stm32c011 import Stm32c011
+from app.hardware import native
+
+ARM = native.ARM_MAGIC.to_bytes(2, "little")
+
+
+Session = tuple[bytes, int, int, list[object], int]
+
+
+def _session(*, python_only: bool, monkeypatch: pytest.MonkeyPatch) -> Session:
+    """The firmware armed and driven at 50 Hz for 0.3 s: what it sent, how far it ran, the pins,
+    and how many register reads reached Python."""
+    with monkeypatch.context() as patch:
+        if python_only:
+            patch.setattr(cortexm, "native_library", lambda source: None)
+        reads = 0
+        python_read = cortexm.Registers.mmio_read
+
+        def counted(self: cortexm.Registers, uc: object, offset: int, size: int, data: object) -> int:
+            nonlocal reads
+            reads += 1
+            return python_read(self, uc, offset, size, data)  # type: ignore[arg-type]
+
+        patch.setattr(cortexm.Registers, "mmio_read", counted)
+        chip = Stm32c011(load_segments(board.build_elf()))
+        chip.run(0.05)
+        chip.usart1.feed(native.encode_frame(native.MsgType.ARM, 1, ARM))
+        out = bytearray()
+        for seq in range(2, 17):
+            body = native.targets_body((6000 + 40 * seq,) * 4)
+            chip.usart1.feed(native.encode_frame(native.MsgType.SET_TARGETS, seq, body))
+            chip.run(0.02)
+            out += chip.usart1.take_tx()
+        return bytes(out), chip.core.instructions, chip.core.exceptions_taken, list(chip.pin_log), reads
+
+
+def test_c_reads_change_nothing_the_firmware_sees(monkeypatch: pytest.MonkeyPatch) -> None:
+    if cortexm.native_library(cortexm._REGISTERS_C) is None:
+        pytest.skip("no C compiler: only the Python path exists")
+    *fast, fast_reads = _session(python_only=False, monkeypatch=monkeypatch)
+    *slow, slow_reads = _session(python_only=True, monkeypatch=monkeypatch)
+    assert fast == slow
+    frames = native.FrameDecoder().feed(fast[0])
+    acked = [native.Telemetry.decode(f.body).acked_seq for f in frames if f.type == native.MsgType.TELEM]
+    assert acked and acked[-1] >= 15  # the session did what it says: targets acknowledged
+    assert fast_reads < slow_reads / 2  # CR1 and ISR, most of the reads, no longer call back
