@@ -1,6 +1,11 @@
-"""Register reads served in C (registers.c) behave exactly as the Python path they short-cut."""
+"""The emulator's speed-ups change nothing the firmware sees: register reads served in C
+(registers.c) as through Python, the paced board's host bytes at their wall-clock spacing."""
 
 from __future__ import annotations
+
+import itertools
+import statistics
+import time
 
 import pytest
 
@@ -54,3 +59,40 @@ def test_c_reads_change_nothing_the_firmware_sees(monkeypatch: pytest.MonkeyPatc
     acked = [native.Telemetry.decode(f.body).acked_seq for f in frames if f.type == native.MsgType.TELEM]
     assert acked and acked[-1] >= 15  # the session did what it says: targets acknowledged
     assert fast_reads < slow_reads / 2  # CR1 and ISR, most of the reads, no longer call back
+
+
+def test_a_board_behind_real_time_keeps_the_hosts_spacing() -> None:
+    """A paced board that runs at half real time (a starved process) still delivers the host's
+    frames as far apart in emulated time as they were written in wall-clock time, not bunched
+    at the rate it happens to read them."""
+    serial = pytest.importorskip("serial")
+    fed: list[float] = []
+    written: list[float] = []
+    with board.EmulatedBoard(board.build_elf()) as b, serial.Serial(b.path, timeout=0.01) as port:
+        with b.lock:
+            chip = b.chip
+            run, feed = chip.run, chip.usart1.feed
+
+            def slow_run(seconds: float) -> None:
+                run(seconds)
+                time.sleep(seconds)  # as long again: half real time at best
+
+            def timed_feed(data: bytes) -> None:
+                fed.append(chip.core.time_s)
+                feed(data)
+
+            chip.run, chip.usart1.feed = slow_run, timed_feed  # type: ignore[method-assign]
+        for seq in range(1, 11):
+            body = native.targets_body((6000,) * 4)
+            written.append(time.monotonic())
+            port.write(native.encode_frame(native.MsgType.SET_TARGETS, seq, body))
+            time.sleep(0.02)
+        deadline = time.monotonic() + 5.0
+        while len(fed) < len(written) and time.monotonic() < deadline:
+            time.sleep(0.02)
+    assert len(fed) >= len(written)
+    ratios = [
+        (f1 - f0) / (w1 - w0)
+        for (f0, f1), (w0, w1) in zip(itertools.pairwise(fed), itertools.pairwise(written), strict=False)
+    ]
+    assert 0.8 < statistics.median(ratios) < 1.25  # bunched at the read rate: about 0.5
