@@ -1,5 +1,6 @@
-"""The emulator's speed-ups change nothing the firmware sees: register reads served in C
-(registers.c) as through Python, the paced board's host bytes at their wall-clock spacing."""
+"""The emulator's speed-ups change nothing the firmware sees: register reads and exception returns
+in C (registers.c, exception.c) as through Python, the paced board's host bytes at their
+wall-clock spacing."""
 
 from __future__ import annotations
 
@@ -19,12 +20,12 @@ from app.hardware import native
 ARM = native.ARM_MAGIC.to_bytes(2, "little")
 
 
-Session = tuple[bytes, int, int, list[object], int]
+Session = tuple[bytes, int, int, list[object], int, int]
 
 
 def _session(*, python_only: bool, monkeypatch: pytest.MonkeyPatch) -> Session:
     """The firmware armed and driven at 50 Hz for 0.3 s: what it sent, how far it ran, the pins,
-    and how many register reads reached Python."""
+    and how many register reads and exception returns reached Python."""
     with monkeypatch.context() as patch:
         if python_only:
             patch.setattr(cortexm, "native_library", lambda source: None)
@@ -37,6 +38,15 @@ def _session(*, python_only: bool, monkeypatch: pytest.MonkeyPatch) -> Session:
             return python_read(self, uc, offset, size, data)  # type: ignore[arg-type]
 
         patch.setattr(cortexm.Registers, "mmio_read", counted)
+        returns = 0
+        python_return = cortexm.CortexM0._interrupt_hook
+
+        def counted_return(self: cortexm.CortexM0, uc: object, intno: int, data: object) -> None:
+            nonlocal returns
+            returns += 1
+            python_return(self, uc, intno, data)  # type: ignore[arg-type]
+
+        patch.setattr(cortexm.CortexM0, "_interrupt_hook", counted_return)
         chip = Stm32c011(load_segments(board.build_elf()))
         chip.run(0.05)
         chip.usart1.feed(native.encode_frame(native.MsgType.ARM, 1, ARM))
@@ -46,19 +56,23 @@ def _session(*, python_only: bool, monkeypatch: pytest.MonkeyPatch) -> Session:
             chip.usart1.feed(native.encode_frame(native.MsgType.SET_TARGETS, seq, body))
             chip.run(0.02)
             out += chip.usart1.take_tx()
-        return bytes(out), chip.core.instructions, chip.core.exceptions_taken, list(chip.pin_log), reads
+        seen = (bytes(out), chip.core.instructions, chip.core.exceptions_taken, list(chip.pin_log))
+        return *seen, reads, returns
 
 
-def test_c_reads_change_nothing_the_firmware_sees(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_c_paths_change_nothing_the_firmware_sees(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Register reads (registers.c) and exception returns (exception.c) in C, against the same
+    session all in Python: the same bytes, instructions, exceptions and pin changes, in time."""
     if cortexm.native_library(cortexm._REGISTERS_C) is None:
         pytest.skip("no C compiler: only the Python path exists")
-    *fast, fast_reads = _session(python_only=False, monkeypatch=monkeypatch)
-    *slow, slow_reads = _session(python_only=True, monkeypatch=monkeypatch)
+    *fast, fast_reads, fast_returns = _session(python_only=False, monkeypatch=monkeypatch)
+    *slow, slow_reads, slow_returns = _session(python_only=True, monkeypatch=monkeypatch)
     assert fast == slow
     frames = native.FrameDecoder().feed(fast[0])
     acked = [native.Telemetry.decode(f.body).acked_seq for f in frames if f.type == native.MsgType.TELEM]
     assert acked and acked[-1] >= 15  # the session did what it says: targets acknowledged
     assert fast_reads < slow_reads / 2  # CR1 and ISR, most of the reads, no longer call back
+    assert fast_returns < slow_returns / 2  # most returns go back to Thread mode, chaining nothing
 
 
 def test_a_board_behind_real_time_keeps_the_hosts_spacing() -> None:

@@ -128,6 +128,8 @@ _FRAME_REGS = (
 )
 _FRAME = struct.Struct("<8I")
 _REGISTERS_C = Path(__file__).with_name("registers.c")
+_EXCEPTION_C = Path(__file__).with_name("exception.c")
+_LINES, _PAIRS = 4, 4
 
 _HELD = ctypes.PyDLL(_uclib._name)
 
@@ -202,6 +204,39 @@ class _Window(ctypes.Structure):
         ("gate_bit", ctypes.c_uint32),
         ("words_n", ctypes.c_uint32),
         ("read", ctypes.c_void_p),
+    ]
+
+
+class _Line(ctypes.Structure):
+    """exception.c's `struct line`."""
+
+    _fields_ = [
+        ("control", ctypes.c_void_p),
+        ("status", ctypes.c_void_p),
+        ("gate", ctypes.c_void_p),
+        ("gate_bit", ctypes.c_uint32),
+        ("irq", ctypes.c_int32),
+        ("pairs", ctypes.c_int32),
+        ("enable", ctypes.c_uint32 * _PAIRS),
+        ("flags", ctypes.c_uint32 * _PAIRS),
+    ]
+
+
+class _Returns(ctypes.Structure):
+    """exception.c's `struct returns`."""
+
+    _fields_ = [
+        ("fast", ctypes.c_int32),
+        ("done", ctypes.c_int32),
+        ("enabled", ctypes.c_uint32),
+        ("lines", ctypes.c_int32),
+        ("reg_read_batch", ctypes.c_void_p),
+        ("reg_write_batch", ctypes.c_void_p),
+        ("mem_read", ctypes.c_void_p),
+        ("python", ctypes.c_void_p),
+        ("read_ids", ctypes.c_int32 * 2),
+        ("write_ids", ctypes.c_int32 * 9),
+        ("line", _Line * _LINES),
     ]
 
 
@@ -416,10 +451,32 @@ class CortexM0:
         self._vectors: dict[int, tuple[int, ...]] = {}
         self._hclk = 12e6  # until the first slice asks the chip
         self._hclk_stale = True
-        self._raw_hook(UC_HOOK_INTR, _HOOK_INTR(self._raw_interrupt))
         sp, pc, lr, xpsr, primask = (
             getattr(arm, f"UC_ARM_REG_{r}") for r in ("SP", "PC", "LR", "XPSR", "PRIMASK")
         )
+        self._returns: _Returns | None = None
+        """The usual exception return, done in C (exception.c), or None: all of them in Python."""
+        self._native_lines = 0
+        """The interrupt lines (bits by IRQ number) exception.c can see the level of."""
+        python_hook = _HOOK_INTR(self._raw_interrupt)
+        lib = native_library(_EXCEPTION_C)
+        if lib is None:
+            self._raw_hook(UC_HOOK_INTR, python_hook)
+        else:
+            self._returns = _Returns(
+                reg_read_batch=ctypes.cast(_uclib.uc_reg_read_batch, ctypes.c_void_p).value,
+                reg_write_batch=ctypes.cast(_uclib.uc_reg_write_batch, ctypes.c_void_p).value,
+                mem_read=ctypes.cast(_uclib.uc_mem_read, ctypes.c_void_p).value,
+                python=ctypes.cast(python_hook, ctypes.c_void_p).value,
+            )
+            self._returns.read_ids[:] = [sp, pc]
+            self._returns.write_ids[:] = [*_FRAME_REGS, sp, arm.UC_ARM_REG_APSR_NZCV, pc]
+            self._mmio_callbacks.append((python_hook, self._returns))
+            self._raw_hook(
+                UC_HOOK_INTR,
+                ctypes.cast(lib.exception_hook, _HOOK_INTR),
+                ctypes.c_void_p(ctypes.addressof(self._returns)),
+            )
         self._entry_regs = RegisterBatch(self.uc, [*_FRAME_REGS, sp, xpsr, primask])
         self._after_regs = RegisterBatch(self.uc, [pc, *_FRAME_REGS, sp, xpsr, primask])
         self._state: list[int] | None = None
@@ -496,9 +553,12 @@ class CortexM0:
         once, kept, and raised after the slice (`step`), as the binding does.
         """
         uc = self.uc
+        returns = self._returns
 
         def read(handle: object, offset: int, size: int, data: object) -> int:
             try:
+                if returns is not None and returns.done:
+                    self._returned()  # the time the model sees counts the return's cycles
                 return regs.mmio_read(uc, offset, size, None)
             except BaseException as exc:
                 self._hook_error = self._hook_error or exc
@@ -507,6 +567,8 @@ class CortexM0:
 
         def write(handle: object, offset: int, size: int, value: int, data: object) -> None:
             try:
+                if returns is not None and returns.done:
+                    self._returned()
                 regs.mmio_write(uc, offset, size, value, None)
             except BaseException as exc:
                 self._hook_error = self._hook_error or exc
@@ -523,7 +585,7 @@ class CortexM0:
         if status:
             raise UcError(status)
 
-    def _raw_hook(self, kind: int, callback: object) -> None:
+    def _raw_hook(self, kind: int, callback: object, user_data: ctypes.c_void_p | None = None) -> None:
         """A hook called by the engine without the binding's wrappers (see `_mmio_map`)."""
         handle = _uc_hook_h()
         self._mmio_callbacks.append((callback, handle))
@@ -532,7 +594,7 @@ class CortexM0:
             ctypes.byref(handle),
             kind,
             callback,
-            ctypes.c_void_p(0),
+            user_data if user_data is not None else ctypes.c_void_p(0),
             ctypes.c_uint64(1),
             ctypes.c_uint64(0),
         )
@@ -541,6 +603,8 @@ class CortexM0:
 
     def _raw_interrupt(self, handle: object, intno: int, data: object) -> None:
         try:
+            if self._returns is not None and self._returns.done:
+                self._returned()
             self._interrupt_hook(self.uc, intno, None)
         except BaseException as exc:
             self._hook_error = self._hook_error or exc
@@ -637,6 +701,8 @@ class CortexM0:
         self._slice = AWAKE_SLICE
         self._priorities = {}
         self.vector_base = self.boot_base
+        if self._returns is not None:
+            self._returns.fast = self._returns.done = 0
 
     # ------------------------------------------------------------------ running
     def step(self, limit_s: float, *, run_s: float = MAX_SLICE_S) -> None:
@@ -669,6 +735,17 @@ class CortexM0:
         self._trap = None
         uc = self.uc
         uc._hook_exception = None  # what the binding's own hooks (`hook_add`) raised
+        returns = self._returns
+        if returns is not None:
+            # exception.c may return to Thread mode only when the return could not tail-chain.
+            enabled = self._nvic_enabled
+            returns.fast = (
+                len(self.active) == 1
+                and not self._pending
+                and not self._nvic_pending
+                and not enabled & ~self._native_lines
+            )
+            returns.enabled = enabled
         # `until` = 0 never comes: the firmware runs from flash at 0x08000000.
         status = _EMU_START(uc._uch, self._pc | 1, 0, 0, n)
         if status:
@@ -676,6 +753,8 @@ class CortexM0:
         elif uc._hook_exception is not None:
             error, uc._hook_exception = uc._hook_exception, None
             raise error
+        if returns is not None and returns.done:
+            self._returned()
         if self._hook_error is not None:
             error, self._hook_error = self._hook_error, None
             raise error
@@ -747,6 +826,39 @@ class CortexM0:
     def pend(self, exception: int) -> None:
         """Make a system exception pending (SysTick, PendSV, HardFault...)."""
         self._pending.add(exception)
+        if self._returns is not None:
+            self._returns.fast = 0  # the next return may chain into it: Python's to do
+
+    def _returned(self) -> None:
+        """Account for the return exception.c did (to Thread mode): the handler is no longer
+        active, and the unstacking took its cycles."""
+        returns = self._returns
+        assert returns is not None
+        for _ in range(returns.done):
+            self.active.pop()
+            self.time_s += ENTRY_CYCLES / self._hclk
+        returns.done = 0
+
+    def describe_line(self, irq: int, *, control: int, status: int, pairs: Sequence[tuple[int, int]]) -> None:
+        """Let exception.c see interrupt line `irq`'s level from two register words: up while,
+        for one of `pairs` (enable bits, flag bits), `control` has an enable bit and `status` a
+        flag bit, with the window's clock on. It must say what `irq_lines[irq]` says, always."""
+        returns = self._returns
+        if returns is None or returns.lines == _LINES or len(pairs) > _PAIRS:
+            return  # no C (or no room): that line's returns stay in Python
+        line = returns.line[returns.lines]
+        window = self._registers[control >> 10]
+        words = ctypes.addressof((ctypes.c_uint32 * (window.size // 4)).from_buffer(window.mem))
+        line.control = words + (control - window.base)
+        window = self._registers[status >> 10]
+        words = ctypes.addressof((ctypes.c_uint32 * (window.size // 4)).from_buffer(window.mem))
+        line.status = words + (status - window.base)
+        line.gate, line.gate_bit = _gate_address(window.gate), window.gate[2] if window.gate else 0
+        line.irq, line.pairs = irq, len(pairs)
+        for i, (enable, flags) in enumerate(pairs):
+            line.enable[i], line.flags[i] = enable, flags
+        returns.lines += 1
+        self._native_lines |= 1 << irq
 
     def lock_up(self, what: str) -> None:
         """The core stops executing for good (until a reset): `what` is recorded as a fault."""
@@ -957,6 +1069,8 @@ class CortexM0:
 
     # ------------------------------------------------------------------ NVIC, SCB
     def _nvic_write(self, address: int, size: int, value: int) -> None:
+        if self._returns is not None:
+            self._returns.fast = 0  # enabled or pending lines changed: the slice's returns are Python's
         if address == NVIC_ISER:
             self._nvic_enabled |= value
         elif address == NVIC_ICER:

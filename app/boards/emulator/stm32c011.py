@@ -189,6 +189,9 @@ class Usart:
         for offset in (_CR1, _CR2, _CR3, _BRR, _PRESC_R):
             self.regs.on_write(base + offset, base + offset + 4, self._config_write)
         chip.core.irq_lines[USART1_IRQ] = self.irq
+        # The same level, as exception.c reads it from CR1 and ISR (kept as it reads).
+        pairs = ((_RXNEIE, _RXNE | _ORE), (_TXEIE, _TXE), (_TCIE, _TC))
+        chip.core.describe_line(USART1_IRQ, control=base + _CR1, status=base + _ISR, pairs=pairs)
         self._w = self.regs._w  # the registers as words, for the paths run at every slice
         self._rcc_w = chip.rcc._w
         self.tx: collections.deque[tuple[float, int]] = collections.deque()
