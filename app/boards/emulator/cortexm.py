@@ -11,8 +11,9 @@ any CPU exception"). So this module does what the core does, in software:
   mode, 0xFFFFFFF1 back to a preempted handler) and jump to the vector.
 - **Return**: the handler's `bx lr` / `pop {pc}` branches to the `EXC_RETURN` address; unicorn
   stays in Thread mode as far as it knows (IPSR is never written, so QEMU takes it for an
-  ordinary branch), the page there is mapped, and a code hook on it pops the frame, restores the
-  flags and jumps back, or tail-chains into the next pending exception.
+  ordinary branch), the page there is mapped, and the interrupt hook QEMU reports it to pops the
+  frame, restores the flags and jumps back, or tail-chains into the next pending exception. The
+  usual return (to Thread mode, nothing to chain) is done in C (exception.c) when it can be.
 - **Priorities**: each exception's priority comes from the SHPR2/SHPR3 and NVIC IPR bytes the
   firmware wrote (two bits on the M0); a pending exception preempts only a lower-priority active
   one, never while PRIMASK is set (HardFault excepted).
@@ -394,7 +395,8 @@ class CortexM0:
 
     Device registers are unicorn MMIO windows served from Python (`Registers`): only accesses
     to them call back, through callbacks of our own (the binding's wrappers cost a third of an
-    access). The alignment check (`memcheck`, in C) is a code hook that looks at each load and
+    access), and plain reads (no read hook) are answered in C (registers.c) without calling
+    back at all. The alignment check (`memcheck`, in C) is a code hook that looks at each load and
     store instruction before it runs: a memory hook would cost every access some 400 ns (unicorn
     recovers the guest PC for each one it hands a hook).
 
