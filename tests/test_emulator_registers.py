@@ -96,7 +96,7 @@ def test_a_board_behind_real_time_keeps_the_hosts_spacing() -> None:
                 feed(data)
 
             chip.run, chip.usart1.feed = slow_run, timed_feed  # type: ignore[method-assign]
-        for seq in range(1, 11):
+        for seq in range(1, 9):  # 0.16 s: the lag stays within the pacing's bound
             body = native.targets_body((6000,) * 4)
             written.append(time.monotonic())
             port.write(native.encode_frame(native.MsgType.SET_TARGETS, seq, body))

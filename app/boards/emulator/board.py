@@ -58,8 +58,9 @@ BOOT_S = 0.02
 """Emulated time run before the pty opens (at start and after a power cycle): a real board is
 up before the host opens its port, and bytes that reach USART1 before the firmware has enabled
 it are lost."""
-_MAX_LAG_S = 0.25
-"""A pacer this far behind real time gives up catching up (emulated time dilates instead)."""
+_MAX_LAG_S = 0.1
+"""A pacer this far behind real time gives up catching up (emulated time dilates instead): the
+most a starved board delays the host's bytes (5 frames at 50 Hz), and what it lets go at once."""
 _TX_BACKLOG = 65536
 """Bytes kept for a host that does not read; beyond this they are lost, as from a real UART."""
 
