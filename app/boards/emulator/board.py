@@ -322,8 +322,8 @@ class EmulatedBoard(PtyBoard):
                 continue
             ahead = (now_emu - emu0) / self.pace - (now - real0)
             if ahead < -_MAX_LAG_S:
-                # Too far behind to catch up: give up the lag (emulated time dilates), and the
-                # bytes waiting keep their spacing from the new reference.
+                # Too far behind to catch up: give up the lag (emulated time dilates); the bytes
+                # waiting came in before now, so under the new reference they are due at once.
                 with self.lock:
                     self._shift_inbox(now_emu, -ahead * self.pace)
                 real0, emu0 = now, now_emu
