@@ -11,8 +11,9 @@ any CPU exception"). So this module does what the core does, in software:
   mode, 0xFFFFFFF1 back to a preempted handler) and jump to the vector.
 - **Return**: the handler's `bx lr` / `pop {pc}` branches to the `EXC_RETURN` address; unicorn
   stays in Thread mode as far as it knows (IPSR is never written, so QEMU takes it for an
-  ordinary branch), the page there is mapped, and a code hook on it pops the frame, restores the
-  flags and jumps back, or tail-chains into the next pending exception.
+  ordinary branch), the page there is mapped, and the interrupt hook QEMU reports it to pops the
+  frame, restores the flags and jumps back, or tail-chains into the next pending exception. The
+  usual return (to Thread mode, nothing to chain) is done in C (exception.c) when it can be.
 - **Priorities**: each exception's priority comes from the SHPR2/SHPR3 and NVIC IPR bytes the
   firmware wrote (two bits on the M0); a pending exception preempts only a lower-priority active
   one, never while PRIMASK is set (HardFault excepted).
@@ -38,6 +39,7 @@ from __future__ import annotations
 import ctypes
 import struct
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from unicorn import (
@@ -60,7 +62,7 @@ from unicorn.unicorn_py3.unicorn import MMIO_WRITE_CFUNC as _MMIO_WRITE
 from unicorn.unicorn_py3.unicorn import uc_hook_h as _uc_hook_h
 from unicorn.unicorn_py3.unicorn import uclib as _uclib
 
-from app.boards.emulator.memcheck import Unaligned
+from app.boards.emulator.memcheck import Unaligned, native_library
 
 __all__ = [
     "CPI",
@@ -126,6 +128,9 @@ _FRAME_REGS = (
     arm.UC_ARM_REG_LR,
 )
 _FRAME = struct.Struct("<8I")
+_REGISTERS_C = Path(__file__).with_name("registers.c")
+_EXCEPTION_C = Path(__file__).with_name("exception.c")
+_LINES, _PAIRS = 4, 4
 
 _HELD = ctypes.PyDLL(_uclib._name)
 
@@ -190,6 +195,61 @@ class RegisterBatch:
             raise UcError(status)
 
 
+class _Window(ctypes.Structure):
+    """registers.c's `struct window`."""
+
+    _fields_ = [
+        ("words", ctypes.c_void_p),
+        ("plain", ctypes.c_void_p),
+        ("gate", ctypes.c_void_p),
+        ("gate_bit", ctypes.c_uint32),
+        ("words_n", ctypes.c_uint32),
+        ("read", ctypes.c_void_p),
+    ]
+
+
+class _Line(ctypes.Structure):
+    """exception.c's `struct line`."""
+
+    _fields_ = [
+        ("control", ctypes.c_void_p),
+        ("status", ctypes.c_void_p),
+        ("gate", ctypes.c_void_p),
+        ("gate_bit", ctypes.c_uint32),
+        ("irq", ctypes.c_int32),
+        ("pairs", ctypes.c_int32),
+        ("enable", ctypes.c_uint32 * _PAIRS),
+        ("flags", ctypes.c_uint32 * _PAIRS),
+    ]
+
+
+class _Returns(ctypes.Structure):
+    """exception.c's `struct returns`."""
+
+    _fields_ = [
+        ("fast", ctypes.c_int32),
+        ("done", ctypes.c_int32),
+        ("enabled", ctypes.c_uint32),
+        ("lines", ctypes.c_int32),
+        ("reg_read_batch", ctypes.c_void_p),
+        ("reg_write_batch", ctypes.c_void_p),
+        ("mem_read", ctypes.c_void_p),
+        ("python", ctypes.c_void_p),
+        ("read_ids", ctypes.c_int32 * 2),
+        ("write_ids", ctypes.c_int32 * 9),
+        ("line", _Line * _LINES),
+    ]
+
+
+def _gate_address(gate: tuple[memoryview, int, int] | None) -> int | None:
+    """The address of the clock enable word a gate names (its bytes stay put: a bytearray with a
+    view on it is never resized)."""
+    if gate is None:
+        return None
+    words, index, _bit = gate
+    return ctypes.addressof(ctypes.c_uint32.from_buffer(words, 4 * index))
+
+
 BadAccess = Callable[[int, str], None]
 """(address, "read" or "write") of an access to a register the model does not have."""
 
@@ -218,8 +278,7 @@ class Registers:
         self.words = words
         self.clocked = clocked
         self.on_bad: BadAccess | None = None
-        self.gate: tuple[memoryview, int, int] | None = None
-        """(words, index, bit): the clock enable bit, where `clocked` would look it up (faster)."""
+        self._gate: tuple[memoryview, int, int] | None = None
         image = bytearray(size)
         for address, value in reset.items():
             image[address - base : address - base + 4] = value.to_bytes(4, "little")
@@ -228,12 +287,51 @@ class Registers:
         self._w = memoryview(self.mem).cast("I")  # the same bytes as words (hosts are little-endian)
         self._readers: dict[int, ReadHook] = {}
         self._writers: dict[int, WriteHook] = {}
+        # Per word, whether a read only returns the held word (it exists, no read hook runs):
+        # registers.c answers those without calling back into Python.
+        self._plain = (ctypes.c_uint8 * (size // 4))()
+        self._window: _Window | None = None
+        self._mark_plain()
+
+    @property
+    def gate(self) -> tuple[memoryview, int, int] | None:
+        """(words, index, bit): the clock enable bit, where `clocked` would look it up (faster)."""
+        return self._gate
+
+    @gate.setter
+    def gate(self, gate: tuple[memoryview, int, int] | None) -> None:
+        self._gate = gate
+        if self._window is not None:
+            self._window.gate, self._window.gate_bit = _gate_address(gate), gate[2] if gate else 0
+
+    def _mark_plain(self) -> None:
+        words, readers, base = self.words, self._readers, self.base
+        for i in range(len(self._plain)):
+            address = base + 4 * i
+            plain = (words is None or address in words) and address not in readers and self.clocked is None
+            self._plain[i] = plain
+
+    def native_window(self, read: object) -> _Window:
+        """The window as registers.c sees it, `read` (the Python read callback) for what is not
+        plain; kept alive here as long as the window."""
+        gate = self._gate
+        self._window = _Window(
+            words=ctypes.addressof((ctypes.c_uint32 * (self.size // 4)).from_buffer(self.mem)),
+            plain=ctypes.addressof(self._plain),
+            gate=_gate_address(gate),
+            gate_bit=gate[2] if gate else 0,
+            words_n=self.size // 4,
+            read=ctypes.cast(read, ctypes.c_void_p).value,
+        )
+        self._window_read = read
+        return self._window
 
     def reset(self) -> None:
         self.mem[:] = self._reset_image
 
     def on_read(self, begin: int, end: int, fn: ReadHook) -> None:
         self._readers.update(dict.fromkeys(range(begin & ~3, end, 4), fn))
+        self._mark_plain()
 
     def on_write(self, begin: int, end: int, fn: WriteHook) -> None:
         self._writers.update(dict.fromkeys(range(begin & ~3, end, 4), fn))
@@ -297,7 +395,8 @@ class CortexM0:
 
     Device registers are unicorn MMIO windows served from Python (`Registers`): only accesses
     to them call back, through callbacks of our own (the binding's wrappers cost a third of an
-    access). The alignment check (`memcheck`, in C) is a code hook that looks at each load and
+    access), and plain reads (no read hook) are answered in C (registers.c) without calling
+    back at all. The alignment check (`memcheck`, in C) is a code hook that looks at each load and
     store instruction before it runs: a memory hook would cost every access some 400 ns (unicorn
     recovers the guest PC for each one it hands a hook).
 
@@ -354,10 +453,32 @@ class CortexM0:
         self._vectors: dict[int, tuple[int, ...]] = {}
         self._hclk = 12e6  # until the first slice asks the chip
         self._hclk_stale = True
-        self._raw_hook(UC_HOOK_INTR, _HOOK_INTR(self._raw_interrupt))
         sp, pc, lr, xpsr, primask = (
             getattr(arm, f"UC_ARM_REG_{r}") for r in ("SP", "PC", "LR", "XPSR", "PRIMASK")
         )
+        self._returns: _Returns | None = None
+        """The usual exception return, done in C (exception.c), or None: all of them in Python."""
+        self._native_lines = 0
+        """The interrupt lines (bits by IRQ number) exception.c can see the level of."""
+        python_hook = _HOOK_INTR(self._raw_interrupt)
+        lib = native_library(_EXCEPTION_C)
+        if lib is None:
+            self._raw_hook(UC_HOOK_INTR, python_hook)
+        else:
+            self._returns = _Returns(
+                reg_read_batch=ctypes.cast(_uclib.uc_reg_read_batch, ctypes.c_void_p).value,
+                reg_write_batch=ctypes.cast(_uclib.uc_reg_write_batch, ctypes.c_void_p).value,
+                mem_read=ctypes.cast(_uclib.uc_mem_read, ctypes.c_void_p).value,
+                python=ctypes.cast(python_hook, ctypes.c_void_p).value,
+            )
+            self._returns.read_ids[:] = [sp, pc]
+            self._returns.write_ids[:] = [*_FRAME_REGS, sp, arm.UC_ARM_REG_APSR_NZCV, pc]
+            self._mmio_callbacks.append((python_hook, self._returns))
+            self._raw_hook(
+                UC_HOOK_INTR,
+                ctypes.cast(lib.exception_hook, _HOOK_INTR),
+                ctypes.c_void_p(ctypes.addressof(self._returns)),
+            )
         self._entry_regs = RegisterBatch(self.uc, [*_FRAME_REGS, sp, xpsr, primask])
         self._after_regs = RegisterBatch(self.uc, [pc, *_FRAME_REGS, sp, xpsr, primask])
         self._state: list[int] | None = None
@@ -434,9 +555,12 @@ class CortexM0:
         once, kept, and raised after the slice (`step`), as the binding does.
         """
         uc = self.uc
+        returns = self._returns
 
         def read(handle: object, offset: int, size: int, data: object) -> int:
             try:
+                if returns is not None and returns.done:
+                    self._returned()  # the time the model sees counts the return's cycles
                 return regs.mmio_read(uc, offset, size, None)
             except BaseException as exc:
                 self._hook_error = self._hook_error or exc
@@ -445,6 +569,8 @@ class CortexM0:
 
         def write(handle: object, offset: int, size: int, value: int, data: object) -> None:
             try:
+                if returns is not None and returns.done:
+                    self._returned()
                 regs.mmio_write(uc, offset, size, value, None)
             except BaseException as exc:
                 self._hook_error = self._hook_error or exc
@@ -452,11 +578,16 @@ class CortexM0:
 
         callbacks = (_MMIO_READ(read), _MMIO_WRITE(write))
         self._mmio_callbacks.append(callbacks)  # kept alive as long as the engine
-        status = _uclib.uc_mmio_map(uc._uch, regs.base, regs.size, callbacks[0], 0, callbacks[1], 0)
+        reader, user = callbacks[0], 0
+        lib = native_library(_REGISTERS_C)
+        if lib is not None:  # plain reads in C, the rest through `read`
+            reader = ctypes.cast(lib.registers_read, _MMIO_READ)
+            user = ctypes.addressof(regs.native_window(callbacks[0]))
+        status = _uclib.uc_mmio_map(uc._uch, regs.base, regs.size, reader, user, callbacks[1], 0)
         if status:
             raise UcError(status)
 
-    def _raw_hook(self, kind: int, callback: object) -> None:
+    def _raw_hook(self, kind: int, callback: object, user_data: ctypes.c_void_p | None = None) -> None:
         """A hook called by the engine without the binding's wrappers (see `_mmio_map`)."""
         handle = _uc_hook_h()
         self._mmio_callbacks.append((callback, handle))
@@ -465,7 +596,7 @@ class CortexM0:
             ctypes.byref(handle),
             kind,
             callback,
-            ctypes.c_void_p(0),
+            user_data if user_data is not None else ctypes.c_void_p(0),
             ctypes.c_uint64(1),
             ctypes.c_uint64(0),
         )
@@ -474,6 +605,8 @@ class CortexM0:
 
     def _raw_interrupt(self, handle: object, intno: int, data: object) -> None:
         try:
+            if self._returns is not None and self._returns.done:
+                self._returned()
             self._interrupt_hook(self.uc, intno, None)
         except BaseException as exc:
             self._hook_error = self._hook_error or exc
@@ -570,6 +703,8 @@ class CortexM0:
         self._slice = AWAKE_SLICE
         self._priorities = {}
         self.vector_base = self.boot_base
+        if self._returns is not None:
+            self._returns.fast = self._returns.done = 0
 
     # ------------------------------------------------------------------ running
     def step(self, limit_s: float, *, run_s: float = MAX_SLICE_S) -> None:
@@ -602,6 +737,17 @@ class CortexM0:
         self._trap = None
         uc = self.uc
         uc._hook_exception = None  # what the binding's own hooks (`hook_add`) raised
+        returns = self._returns
+        if returns is not None:
+            # exception.c may return to Thread mode only when the return could not tail-chain.
+            enabled = self._nvic_enabled
+            returns.fast = (
+                len(self.active) == 1
+                and not self._pending
+                and not self._nvic_pending
+                and not enabled & ~self._native_lines
+            )
+            returns.enabled = enabled
         # `until` = 0 never comes: the firmware runs from flash at 0x08000000.
         status = _EMU_START(uc._uch, self._pc | 1, 0, 0, n)
         if status:
@@ -609,6 +755,8 @@ class CortexM0:
         elif uc._hook_exception is not None:
             error, uc._hook_exception = uc._hook_exception, None
             raise error
+        if returns is not None and returns.done:
+            self._returned()
         if self._hook_error is not None:
             error, self._hook_error = self._hook_error, None
             raise error
@@ -680,6 +828,39 @@ class CortexM0:
     def pend(self, exception: int) -> None:
         """Make a system exception pending (SysTick, PendSV, HardFault...)."""
         self._pending.add(exception)
+        if self._returns is not None:
+            self._returns.fast = 0  # the next return may chain into it: Python's to do
+
+    def _returned(self) -> None:
+        """Account for the return exception.c did (to Thread mode): the handler is no longer
+        active, and the unstacking took its cycles."""
+        returns = self._returns
+        assert returns is not None
+        for _ in range(returns.done):
+            self.active.pop()
+            self.time_s += ENTRY_CYCLES / self._hclk
+        returns.done = 0
+
+    def describe_line(self, irq: int, *, control: int, status: int, pairs: Sequence[tuple[int, int]]) -> None:
+        """Let exception.c see interrupt line `irq`'s level from two register words: up while,
+        for one of `pairs` (enable bits, flag bits), `control` has an enable bit and `status` a
+        flag bit, with the window's clock on. It must say what `irq_lines[irq]` says, always."""
+        returns = self._returns
+        if returns is None or returns.lines == _LINES or len(pairs) > _PAIRS:
+            return  # no C (or no room): that line's returns stay in Python
+        line = returns.line[returns.lines]
+        window = self._registers[control >> 10]
+        words = ctypes.addressof((ctypes.c_uint32 * (window.size // 4)).from_buffer(window.mem))
+        line.control = words + (control - window.base)
+        window = self._registers[status >> 10]
+        words = ctypes.addressof((ctypes.c_uint32 * (window.size // 4)).from_buffer(window.mem))
+        line.status = words + (status - window.base)
+        line.gate, line.gate_bit = _gate_address(window.gate), window.gate[2] if window.gate else 0
+        line.irq, line.pairs = irq, len(pairs)
+        for i, (enable, flags) in enumerate(pairs):
+            line.enable[i], line.flags[i] = enable, flags
+        returns.lines += 1
+        self._native_lines |= 1 << irq
 
     def lock_up(self, what: str) -> None:
         """The core stops executing for good (until a reset): `what` is recorded as a fault."""
@@ -890,6 +1071,8 @@ class CortexM0:
 
     # ------------------------------------------------------------------ NVIC, SCB
     def _nvic_write(self, address: int, size: int, value: int) -> None:
+        if self._returns is not None:
+            self._returns.fast = 0  # enabled or pending lines changed: the slice's returns are Python's
         if address == NVIC_ISER:
             self._nvic_enabled |= value
         elif address == NVIC_ICER:
