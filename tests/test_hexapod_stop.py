@@ -18,7 +18,7 @@ from app.hexapod.frames import BodyPose
 from app.hexapod.gait import GAITS
 from app.hexapod.robot import Robot
 from app.hexapod.walker import Velocity, Walker
-from app.viewer.hexapod.controller import VELOCITY_LIMITS
+from app.viewer.hexapod.controller import VELOCITY_LIMITS, HexapodController
 
 DT = 0.02  # the viewer's gait clock (50 Hz)
 ROBOT = Robot.default()
@@ -77,6 +77,44 @@ def test_a_stop_from_any_command_ends_with_every_foot_down(gait, vx, vy, yaw, t_
     feet = walker.feet.copy()
     _walk(walker, walker.gait.period_s)
     assert walker.contact.all() and np.allclose(walker.feet, feet)
+
+
+def test_the_apps_stop_is_the_walkers_stop() -> None:
+    """The hexapod app's Stop, from a fast turn (45 mm/s, 5 °/s) at the times that faulted, runs
+    `Walker.stop()`: every tick inside the limits, every foot down at the end, on the very feet a
+    bare walker stopped the same way stands on (the app once had a stop of its own that let the
+    feet in the air drop straight down)."""
+    for t_stop in (1.14, 1.56, 2.33):
+        c = HexapodController(ROBOT, rate_hz=1.0 / DT, gait="tripod")
+        c.clock.stop()  # ticked by hand: the clock's code path, deterministic
+        frames = []
+        try:
+            c.set_velocity(0.045, 0.0, math.radians(5.0))
+            c.start()
+            bare = Walker(ROBOT, GAITS["tripod"], velocity=Velocity(), policy="force")
+            bare.command(Velocity(0.045, 0.0, math.radians(5.0)))
+            bare.step(0.0)  # (the app's start publishes a tick at t = 0)
+            for _ in range(round(t_stop / DT)):
+                c._on_tick(DT)
+                bare.step(DT)
+            c.subscribe(frames.append, replay=False)
+            c.stop()
+            assert c._walker.stopping  # the walker's own stop is under way
+            bare.stop()
+            for _ in range(round((12 * GAITS["tripod"].period_s + 2.0) / DT)):
+                if not c.frame.walking:
+                    break
+                c._on_tick(DT)
+                if not bare.standing:
+                    bare.step(DT)
+            f = c.frame
+        finally:
+            c.close()
+        assert not f.walking and f.source == "stop" and f.refusal == ""
+        for fr in frames:
+            assert not fr.tick.fault and fr.tick.solution.ok  # no stroke or pulse limit crossed
+        assert f.tick.contact.all() and np.all(f.tick.solution.feet_world[:, 2] == 0.0)
+        assert bare.standing and np.allclose(f.tick.solution.feet_world, bare.feet, atol=1e-9)
 
 
 def test_a_fault_says_the_body_is_at_rest() -> None:

@@ -125,8 +125,6 @@ class HexapodController:
         self._command = Velocity(self._gait.speed_mm_s * 1e-3)
         self._walking = False
         self._stopping = False
-        self._still_since: float | None = None
-        self._landing = False
         self._next_gait: Gait | None = None
         """A gait change waiting for the walk to stop (it then walks on if `_resume`)."""
         self._resume = False
@@ -180,17 +178,16 @@ class HexapodController:
         """Start walking with the commanded velocity (after a stop on a fault: from where it stood)."""
         with self.lock:
             if self._walking:
-                # Landing, or stopping for a gait change: let the stop finish (it walks on by itself).
-                if not self._landing and self._next_gait is None:
+                # Stopping for a gait change: let the stop finish (it walks on by itself).
+                if self._next_gait is None:
                     self._stopping = False
-                    self._walker.command(self._command)
+                    self._walker.command(self._command)  # (ends the walker's stop)
                 return self._frame
             # A fresh walker from where the body stands: every foot down, the clock at zero.
             old = self._walker
             self._walker = self._new_walker(old.offset, frame=old.frame, feet=old.feet, theta3=old.theta3)
             self._walker.command(self._command)
-            self._walking, self._stopping, self._landing = True, False, False
-            self._still_since = None
+            self._walking, self._stopping = True, False
             self._debt = 0.0
             self._margins.clear()
             self._refusal = ""
@@ -198,11 +195,12 @@ class HexapodController:
             return self._publish(self._walker.step(0.0), source="start")
 
     def stop(self) -> HexFrame:
-        """Slow to a halt, finish the steps in the air, then stand."""
+        """The walker's own stop (`Walker.stop`): slow to a halt, each leg one checked step to its
+        standing point, then every foot down; the walk ends once the walker is `standing`."""
         with self.lock:
             if self._walking:
                 self._stopping = True
-                self._walker.command(Velocity())
+                self._walker.stop()
                 self._resume = False  # a gait change under way still applies, but it stands
             return self._frame
 
@@ -248,12 +246,15 @@ class HexapodController:
                 self._next_gait = gait
                 self._resume = not self._stopping
                 self._stopping = True
-                self._walker.command(Velocity())
+                self._walker.stop()
                 return self._publish(self._frame.tick, source="gait")
             self._gait = gait
             self._next_gait = None
             self._walker.set_gait(gait)
-            self._walker.command(self._command if self._walking and not self._stopping else Velocity())
+            if self._walking and self._stopping:
+                self._walker.stop()  # (a new table re-plans the steps; the stop goes on)
+            else:
+                self._walker.command(self._command if self._walking else Velocity())
             return self._publish(self._frame.tick, source="gait")
 
     def set_velocity(self, vx_m_s: float, vy_m_s: float, yaw_rate_rad_s: float) -> HexFrame:
@@ -292,7 +293,7 @@ class HexapodController:
             self._resume = False
             if not self._walking:
                 return self._frame
-            self._walking = self._stopping = self._landing = False
+            self._walking = self._stopping = False
             self._refusal = why
             return self._publish(dataclasses.replace(self._frame.tick, velocity=Velocity()), source="estop")
 
@@ -348,7 +349,7 @@ class HexapodController:
     def reset_pose(self) -> HexFrame:
         """Back to the standing pose on the spot (a walk stops)."""
         with self.lock:
-            self._walking = self._stopping = self._landing = False
+            self._walking = self._stopping = False
             if self._next_gait is not None:
                 self._gait, self._next_gait = self._next_gait, None
             self._walker = self._new_walker(self.robot.standing_pose)
@@ -363,19 +364,6 @@ class HexapodController:
                 return
             walker = self._walker
             period = 1.0 / self.clock.rate_hz
-            if self._landing:
-                # Stepping in place is over: the feet still in the air come straight down (at
-                # zero velocity a swing starts and ends on the same point), then the body stands.
-                walker.feet[:, 2] = np.maximum(0.0, walker.feet[:, 2] - _LANDING_M_S * period)
-                done = bool(np.all(walker.feet[:, 2] == 0.0))
-                if done:
-                    self._walking = self._stopping = self._landing = False
-                self._publish(self._standing_tick(), source="stop" if done else "tick")
-                if done and self._next_gait is not None:
-                    self._gait, self._next_gait = self._next_gait, None
-                    if self._resume:
-                        self.start()
-                return
             # The gait advances in whole clock periods: a late tick (a loaded machine) catches
             # up in a few regular steps instead of one long one, so the walk does not depend on
             # the machine's load; more than _CATCH_UP periods behind, the walk slows down instead.
@@ -384,19 +372,21 @@ class HexapodController:
             self._debt = max(0.0, self._debt - steps * period)
             for _ in range(steps):
                 tick = walker.step(period)
-                if tick.fault:
+                if tick.fault or (self._stopping and walker.standing):
                     break
             if tick.fault:
                 self._walking = self._stopping = False
                 self._refusal = tick.fault
                 self._reachable = tick.solution.reachable.copy()
-            elif self._stopping and _still(tick.velocity):
-                # Still: one more cycle of steps in place brings every foot to its standing
-                # point; then the feet in the air land.
-                if self._still_since is None:
-                    self._still_since = tick.t
-                if tick.t - self._still_since >= self._gait.period_s:
-                    self._landing = True
+            elif self._stopping and walker.standing:
+                # Every foot down on its standing point, at rest: the walk is over.
+                self._walking = self._stopping = False
+                self._publish(self._standing_tick(), source="stop")
+                if self._next_gait is not None:
+                    self._gait, self._next_gait = self._next_gait, None
+                    if self._resume:
+                        self.start()
+                return
             self._publish(tick, source="tick")
 
     # ------------------------------------------------------------------ internals
@@ -482,8 +472,6 @@ _CATCH_UP = 2
 """Most gait steps one clock tick may take to catch up after the machine fell behind."""
 _STILL_M_S = 0.2e-3
 _STILL_RAD_S = math.radians(0.2)
-_LANDING_M_S = 0.04
-"""How fast the feet still in the air come down when a walk comes to a stop."""
 
 
 def _same_steps(a: Gait, b: Gait) -> bool:
