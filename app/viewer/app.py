@@ -29,6 +29,7 @@ from app.viewer.panels.hardware import HardwarePanel
 from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
 from app.viewer.panels.plots import TabPlots
 from app.viewer.panels.readouts import ReadoutPanel
+from app.viewer.panels.sheet import SheetFold
 from app.viewer.panels.view import TabView, ViewPanel, set_camera
 from app.viewer.panels.workspace import WorkspacePanel
 from app.viewer.scene import MM, LegScene
@@ -113,6 +114,8 @@ class LegApp:
         self._tabs_lock = threading.Lock()
         self.tabs: dict[int, tuple[TabView, TabPlots]] = {}
         """Client id → that tab's own view and plots."""
+        self.folds: dict[int, SheetFold] = {}
+        """Client id → that tab's fold of its phone panel to a bar."""
         server.on_client_connect(self._tab_opened)
         server.on_client_disconnect(self._tab_closed)
         self.controller.subscribe(self._show)
@@ -146,6 +149,9 @@ class LegApp:
 
     def _tab_opened(self, client: viser.ClientHandle) -> None:
         self.open_tab(client)
+        fold = SheetFold(client, estop_id=self.hardware.estop._impl.uuid, on_change=self._sheet_folded)
+        with self._tabs_lock:
+            self.folds[client.client_id] = fold
         self.scene.attach_labels(client)
         self.scene.relabel(self.controller.pose)
         camera = client.camera
@@ -154,9 +160,17 @@ class LegApp:
             # this canvas that the panel (a phone's bottom sheet) leaves free.
             set_camera(camera, self.view.preset("three-quarter", camera))
 
+    def _sheet_folded(self, client: viser.ClientHandle, folded: bool) -> None:
+        # The leg framed, from where the tab looks, in the canvas the sheet now leaves free.
+        (self.view.folded.add if folded else self.view.folded.discard)(client.client_id)
+        camera = client.camera
+        set_camera(camera, self.view.fit(camera.position - camera.look_at, camera, folded=folded))
+
     def _tab_closed(self, client: viser.ClientHandle) -> None:
         with self._tabs_lock:
             tab = self.tabs.pop(client.client_id, None)
+            self.folds.pop(client.client_id, None)
+        self.view.folded.discard(client.client_id)
         if tab is not None:
             tab[0].close()
             self.demos.remove_plots(tab[1])

@@ -22,6 +22,7 @@ __all__ = [
     "PANEL_PX",
     "PRESETS",
     "SHEET",
+    "SHEET_BAR",
     "Preset",
     "View",
     "bounding_sphere",
@@ -37,6 +38,9 @@ right edge (measured in chromium at 1280×800)."""
 SHEET = 0.6
 """How much of a phone's height viser's bottom sheet takes when open (its `maxHeight: 60%`;
 below viser's `xs` breakpoint, 576 CSS px, the panel is that sheet)."""
+SHEET_BAR = 0.08
+"""How much of a phone's height the sheet takes folded to its title bar (`app.viewer.panels.sheet`):
+viser's 3.5em bar is 56 CSS px, 6.6 % of an 844 px tall phone, a little more on smaller ones."""
 
 Preset = Literal["three-quarter", "front", "side", "top"]
 
@@ -90,21 +94,24 @@ def covered(width_px: float, *, panel_px: float = PANEL_PX) -> float:
     return panel_px / width_px if width_px > 2.0 * panel_px else 0.0
 
 
-def cover(width_px: float, height_px: float, *, panel_px: float = PANEL_PX) -> tuple[float, float]:
+def cover(
+    width_px: float, height_px: float, *, panel_px: float = PANEL_PX, folded: bool = False
+) -> tuple[float, float]:
     """What the panel hides of a canvas: (fraction of its width at the right, of its height at
     the bottom).
 
     A canvas taller than wide is a phone's: there viser's panel is a sheet over the bottom
-    (`SHEET` of the height, open as the page loads). Otherwise the panel floats at the right.
+    (`SHEET` of the height, open as the page loads; `SHEET_BAR` when `folded` to its title bar).
+    Otherwise the panel floats at the right.
     The page reports its canvas in device pixels, so a phone's CSS width is not known here;
     its shape is.
 
     Example:
-        >>> [round(c, 3) for c in cover(1280, 800)], cover(390, 844)
-        ([0.301, 0.0], (0.0, 0.6))
+        >>> [round(c, 3) for c in cover(1280, 800)], cover(390, 844), cover(390, 844, folded=True)
+        ([0.301, 0.0], (0.0, 0.6), (0.0, 0.08))
     """
     if height_px > width_px > 0.0:
-        return 0.0, SHEET
+        return 0.0, SHEET_BAR if folded else SHEET
     return covered(width_px, panel_px=panel_px), 0.0
 
 

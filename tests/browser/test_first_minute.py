@@ -150,3 +150,90 @@ def test_on_a_phone_the_leg_gizmo_and_estop_are_on_screen_and_a_touch_drag_moves
     finally:
         page.close()
         app.controller.home()
+
+
+def _sheet(page, app) -> dict:
+    """The box of the phone's bottom sheet (the viser Paper that holds E-STOP)."""
+    return page.evaluate(
+        """(id) => { const r = document.querySelector(`.mantine-Paper-root:has([id="${id}"])`)
+              .getBoundingClientRect(); return {top: r.top, height: r.height}; }""",
+        app.hardware.estop._impl.uuid,
+    )
+
+
+def test_on_a_phone_the_panel_folds_to_a_bar_with_estop_live_and_the_leg_in_the_freed_space(browser, app):
+    """390×844, the panel folded by its own button: only the sheet's title bar is left; the hip,
+    the leg, the foot and the gizmo are framed above it; E-STOP is on screen, the element under
+    its own centre, and a tap on it reaches the server; a touch drag moves the foot; Unfold gives
+    the panel back."""
+    app.controller.home()
+    page = browser.new_page()
+    page.set_viewport_size({"width": 390, "height": 844})
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 1})
+
+    def touch(kind: str, at: np.ndarray | None = None) -> None:
+        points = [] if at is None else [{"x": float(at[0]), "y": float(at[1]), "id": 1}]
+        cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+
+    estop_id = app.hardware.estop._impl.uuid
+    try:
+        open_app(page, app.server.url())
+        close_notifications(page)
+        _settled(page, app)
+        assert _sheet(page, app)["height"] > 300  # open: the sheet takes up to 60 % of the height
+        fold = page.get_by_role("button", name="Fold panel")
+        box = fold.bounding_box()
+        assert box is not None and box["y"] >= 0 and box["x"] + box["width"] <= 390  # pinned on screen
+        touch("touchStart", np.array([box["x"] + box["width"] / 2, box["y"] + box["height"] / 2]))
+        touch("touchEnd")
+        wait_until(lambda: any(f.folded for f in app.folds.values()))
+        page.get_by_role("button", name="Unfold panel").wait_for(timeout=20_000)
+        time.sleep(0.5)
+        _settled(page, app)
+        sheet = _sheet(page, app)
+        assert sheet["height"] < 80 and sheet["top"] > 844 - 80, sheet  # the title bar alone
+        pose = app.controller.pose
+        leg = app.scene.leg_sphere(pose.inputs)[0]
+        foot = np.array(pose.foot) * 1e3
+        gizmo_tip = foot + np.array([0.3 * 50.0, 0.0, 0.0])
+        points = _screen(page, [np.zeros(3), leg, foot, gizmo_tip])
+        for x, y in points:
+            assert 0 <= x <= 390 and 0 <= y <= sheet["top"], (x, y)
+        # Framed in the freed space: the leg's middle in the upper part's middle third, not
+        # where the open sheet's framing put it (above 40 % of the height).
+        assert (844 - 80) / 3 < points[1][1] < 2 * (844 - 80) / 3, points[1]
+        # E-STOP: on screen, the element under its own centre, and a tap there reaches the server.
+        estop = page.locator(f'[id="{estop_id}"]').bounding_box()
+        assert estop is not None and estop["y"] >= 0 and estop["y"] + estop["height"] <= 844
+        centre = np.array([estop["x"] + estop["width"] / 2, estop["y"] + estop["height"] / 2])
+        ours = page.evaluate(
+            """([id, x, y]) => { const e = document.elementFromPoint(x, y);
+                 return !!e && !!e.closest(`[id="${id}"]`); }""",
+            [estop_id, float(centre[0]), float(centre[1])],
+        )
+        assert ours, "something covers E-STOP with the panel folded"
+        # A finger on the gizmo's x arrow drags the foot forward.
+        grab, to = _screen(page, [foot + np.array([8.0, 0, 0]), foot + np.array([12.0, 0, 0])])
+        touch("touchStart", grab)
+        for k in range(1, 9):
+            touch("touchMove", grab + (to - grab) * k / 8)
+        touch("touchEnd")
+        wait_until(lambda: app.controller.pose.foot[0] * 1e3 > foot[0] + 1.0)
+        assert app.controller.pose.target_reachable
+        taken = len(app.hardware.safety.taken)
+        touch("touchStart", centre)
+        touch("touchEnd")
+        wait_until(lambda: len(app.hardware.safety.taken) > taken)
+        # Unfolded: the panel is back, its controls live.
+        box = page.get_by_role("button", name="Unfold panel").bounding_box()
+        touch("touchStart", np.array([box["x"] + box["width"] / 2, box["y"] + box["height"] / 2]))
+        touch("touchEnd")
+        wait_until(lambda: not any(f.folded for f in app.folds.values()))
+        page.get_by_role("button", name="Fold panel").wait_for(timeout=20_000)
+        wait_until(lambda: _sheet(page, app)["height"] > 300)
+        assert page.get_by_role("button", name="Disarm").is_visible()
+    finally:
+        page.close()
+        app.hardware.safety.show_stopped(None)
+        app.controller.home()

@@ -78,7 +78,8 @@ div[style*="display: none"]:has({button}) {{
 div[style*="opacity: 0"]:has({button}) {{ opacity: 1 !important; }}
 @media (max-width: 800px) {{
   {button} {{ top: 8px; left: 8px; width: 132px !important; }}
-  .antleg-stopped {{ top: 8px; left: 148px; right: 8px; max-width: none; }}
+  /* Below E-STOP and the fold button (app/viewer/panels/sheet.py) of a phone's top row. */
+  .antleg-stopped {{ top: 60px; left: 8px; right: 8px; max-width: none; }}
 }}
 """
     if stopped:

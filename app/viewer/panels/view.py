@@ -47,6 +47,8 @@ class ViewPanel:
         self._scene = scene
         self._pose = pose
         self._workspace: WorkspacePanel | None = None
+        self.folded: set[int] = set()
+        """The tabs whose phone sheet is folded to a bar (`SheetFold`): framed in the space freed."""
         gui = server.gui
         self.folder = gui.add_folder("View")
         with self.folder:
@@ -58,13 +60,15 @@ class ViewPanel:
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 camera = event.client.camera
-                set_camera(camera, self.preset(_BUTTONS[self.presets.value], camera))
+                folded = event.client.client_id in self.folded
+                set_camera(camera, self.preset(_BUTTONS[self.presets.value], camera, folded=folded))
 
         @self.frame.on_click
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 camera = event.client.camera
-                set_camera(camera, self.fit(camera.position - camera.look_at, camera))
+                folded = event.client.client_id in self.folded
+                set_camera(camera, self.fit(camera.position - camera.look_at, camera, folded=folded))
 
         @self.frame_workspace.on_click
         def _(event: viser.GuiEvent) -> None:
@@ -73,7 +77,9 @@ class ViewPanel:
                 camera = event.client.camera
                 centre, radius = bounding_sphere(ws.points_free * MM)
                 direction = camera.position - camera.look_at
-                set_camera(camera, fit_view(direction, centre=centre, radius=radius, **lens(camera)))
+                folded = event.client.client_id in self.folded
+                view = fit_view(direction, centre=centre, radius=radius, **lens(camera, folded=folded))
+                set_camera(camera, view)
 
     def watch(self, workspace: WorkspacePanel) -> None:
         """Frame the workspace once it is computed (the Workspace folder comes after this one)."""
@@ -89,17 +95,18 @@ class ViewPanel:
         target = np.asarray(pose.target) * MM
         return _enclose(centre, radius, target, margin=0.05 * radius)
 
-    def preset(self, name: Preset, camera: viser.CameraHandle) -> View:
-        """The camera of preset `name` that frames the leg for this client's lens and panel."""
+    def preset(self, name: Preset, camera: viser.CameraHandle, *, folded: bool = False) -> View:
+        """The camera of preset `name` that frames the leg for this client's lens and panel
+        (`folded`: a phone's sheet folded to a bar)."""
         if name not in PRESETS:
             raise ValueError(f"unknown view {name!r}")
         centre, radius = self.sphere()
-        return preset_view(name, centre=centre, radius=radius, **lens(camera))
+        return preset_view(name, centre=centre, radius=radius, **lens(camera, folded=folded))
 
-    def fit(self, direction: np.ndarray, camera: viser.CameraHandle) -> View:
+    def fit(self, direction: np.ndarray, camera: viser.CameraHandle, *, folded: bool = False) -> View:
         """The leg framed from `direction` for this client's lens and panel."""
         centre, radius = self.sphere()
-        return fit_view(direction, centre=centre, radius=radius, **lens(camera))
+        return fit_view(direction, centre=centre, radius=radius, **lens(camera, folded=folded))
 
     def _workspace_ready(self) -> None:
         ready = self._workspace is not None and self._workspace.result is not None
@@ -244,9 +251,10 @@ def _enclose(
     return centre + (point - centre) * ((r - radius) / d), r
 
 
-def lens(camera: viser.CameraHandle) -> dict[str, float]:
-    """A client's lens and what its panel hides of the canvas (`fit_view`'s keywords)."""
+def lens(camera: viser.CameraHandle, *, folded: bool = False) -> dict[str, float]:
+    """A client's lens and what its panel hides of the canvas (`fit_view`'s keywords; `folded`:
+    a phone's sheet folded to a bar)."""
     width, height = float(camera.image_width), float(camera.image_height)
     aspect = width / height if height else 1.0
-    right, below = cover(width, height)
+    right, below = cover(width, height, folded=folded)
     return {"fov": float(camera.fov), "aspect": aspect, "covered": right, "covered_below": below}
