@@ -10,9 +10,11 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app.kinematics import Leg
+from app.kinematics.channels import channel_roles
 from app.model.meshes import Drawing
 from app.viewer.camera import PRESETS, bounding_sphere, covered, preset_view
-from app.viewer.labels import CHANNELS, JOINTS, anchors, box_size, place, project, unproject
+from app.viewer.labels import CHANNELS, JOINTS, NARROW_PX, anchors, box_size, place, project, texts, unproject
+from app.viewer.panels.motion import channel_hint
 
 LEG = Leg()
 DRAWING = Drawing.of(LEG)
@@ -54,15 +56,16 @@ def test_no_two_placed_boxes_meet(inputs, joints):
     state = LEG.fk(inputs)
     solution = LEG.ik(state.foot, state.theta3)
     assume(bool(np.all(solution.reachable)))  # a pose the leg can hold
-    texts = CHANNELS + (JOINTS if joints else ())
+    shown = texts(LEG, joints=joints)  # the channels with their hints, as a wide canvas shows them
+    words = list(shown.values())
     points = anchors(LEG, DRAWING, inputs)
-    sizes = [box_size(t) for t in texts]
+    sizes = [box_size(t) for t in words]
     for camera in CAMERAS.values():
-        px, depth = project(np.array([points[t] for t in texts]) * 1000.0, **camera)
+        px, depth = project(np.array([points[key] for key in shown]) * 1000.0, **camera)
         assert np.all(depth > 0)
         at = place(px, sizes)
         for (i, a), (j, b) in itertools.combinations(enumerate(at), 2):
-            assert not _overlap(a, b, sizes[i], sizes[j]), (texts[i], texts[j])
+            assert not _overlap(a, b, sizes[i], sizes[j]), (words[i], words[j])
 
 
 def test_unproject_inverts_project():
@@ -70,6 +73,23 @@ def test_unproject_inverts_project():
     points = np.array([[10.0, -5.0, -30.0], [0.0, 0.0, 0.0], [25.0, 10.0, -50.0]])
     px, depth = project(points, **camera)
     np.testing.assert_allclose(unproject(px, depth, **camera), points, atol=1e-9)
+
+
+def test_each_channel_label_says_its_shaft_five_bar_and_link_as_its_slider_hint_does():
+    """The scene's channel labels carry the hint's words (viser labels have no tooltip): the five-bar
+    and branch of the shaft the label sits on, and the link that five-bar steers; the same words
+    open the slider's hint. A phone's narrow canvas shows the bare names (NARROW_PX)."""
+    wide, narrow = texts(LEG, joints=True), texts(LEG, joints=True, narrow=True)
+    assert list(wide) == list(narrow) == list(CHANNELS + JOINTS)
+    for ch in (1, 2, 3, 4):
+        role = channel_roles(LEG)[ch - 1]
+        tag = wide[f"ch{ch}"]
+        assert tag.startswith(f"ch{ch} ") and f"{role.sfb} {role.branch}" in tag and role.link in tag
+        assert f"{role.sfb}'s branch {role.branch}" in channel_hint(LEG, ch)
+        assert narrow[f"ch{ch}"] == f"ch{ch}"
+    assert [wide[j] for j in JOINTS] == list(JOINTS)
+    # Readable: each hint fits a line the ring can hold on a 1280×800 canvas, under NARROW_PX wide.
+    assert max(box_size(t)[0] for t in wide.values()) < 0.3 * NARROW_PX
 
 
 def test_a_crowded_cluster_is_spread():

@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from app.kinematics.leg import Leg
 
-__all__ = ["ChannelRole", "channel_roles", "describe_motion", "foot_motion"]
+__all__ = ["ChannelRole", "channel_roles", "channel_tag", "describe_motion", "foot_motion"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +55,18 @@ def channel_roles(leg: Leg) -> tuple[ChannelRole, ...]:
     return tuple(ChannelRole(ch, sfb, branch, link) for ch, sfb, branch, link in _MAP)
 
 
+def channel_tag(leg: Leg, channel: int) -> str:
+    """A channel's hint in a few words, for its label in the scene (the label sits on its input
+    shaft): the five-bar and branch that shaft drives, and the link that five-bar steers.
+
+    Example:
+        >>> [channel_tag(Leg(), ch) for ch in (1, 3)]
+        ['ch1 · SFB-F a · femur', 'ch3 · SFB-C b · crank']
+    """
+    role = channel_roles(leg)[channel - 1]
+    return f"ch{channel} · {role.sfb} {role.branch} · {role.link}"
+
+
 def foot_motion(leg: Leg, inputs: npt.ArrayLike, channel: int) -> npt.NDArray[np.float64]:
     """The foot's velocity (3,) in m/rad when `channel` (1..4) alone turns, at `inputs` (rad)."""
     if channel not in (1, 2, 3, 4):
@@ -78,8 +90,6 @@ def describe_motion(velocity_m_per_rad: npt.ArrayLike, *, floor: float = 0.1) ->
     if biggest < 1e-6:
         return "the foot does not move (singular pose)"
     parts = [
-        f"{_AXES[i][0 if v[i] > 0 else 1]} {abs(v[i]):.2f}"
-        for i in range(3)
-        if abs(v[i]) >= floor * biggest
+        f"{_AXES[i][0 if v[i] > 0 else 1]} {abs(v[i]):.2f}" for i in range(3) if abs(v[i]) >= floor * biggest
     ]
     return ", ".join(parts) + " mm per +1°"

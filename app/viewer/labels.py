@@ -22,17 +22,20 @@ import numpy as np
 import numpy.typing as npt
 
 from app.kinematics import Leg
+from app.kinematics.channels import channel_tag
 from app.model.meshes import Drawing
 
 __all__ = [
     "CHANNELS",
     "FONT_PX",
     "JOINTS",
+    "NARROW_PX",
     "anchors",
     "box_size",
     "channel_point",
     "place",
     "project",
+    "texts",
     "unproject",
 ]
 
@@ -44,6 +47,9 @@ GAP_PX = 4.0
 """The least clear space between two labels' boxes."""
 OUT_PX = 18.0
 """How far outside the farthest anchor the ring runs."""
+NARROW_PX = 600.0
+"""A canvas narrower than this (CSS px, a phone's) labels the channels by name alone: with the
+hints, the ring of nine labels (joint labels on) is about 490 px across, wider than the screen."""
 
 Array = npt.NDArray[np.float64]
 
@@ -185,6 +191,20 @@ def _shortest(cost: Array) -> npt.NDArray[np.intp]:
 CHANNELS = ("ch1", "ch2", "ch3", "ch4")
 JOINTS = ("A1 hip", "B1 knee", "B2", "C2", "C1 foot")
 """The labels' texts, in the order `anchors` gives their points."""
+
+
+def texts(leg: Leg, *, joints: bool, narrow: bool = False) -> dict[str, str]:
+    """The labels shown, as `anchors`' key → text: each channel with its hint (`channel_tag`:
+    "ch1 · SFB-F a · femur"), or its bare name on a `narrow` canvas; then the joints if asked.
+
+    Example:
+        >>> list(texts(Leg(), joints=False).values())[1], texts(Leg(), joints=True, narrow=True)["ch2"]
+        ('ch2 · SFB-F b · femur', 'ch2')
+    """
+    out = {name: name if narrow else channel_tag(leg, ch) for ch, name in enumerate(CHANNELS, start=1)}
+    if joints:
+        out.update({name: name for name in JOINTS})
+    return out
 
 
 def channel_point(drawing: Drawing, ch: int) -> Array:

@@ -30,7 +30,17 @@ from app.kinematics import Leg
 from app.model.meshes import COLOURS, LINK_COLOURS, Drawing, link_origins
 from app.viewer.camera import bounding_sphere
 from app.viewer.controller import Pose
-from app.viewer.labels import CHANNELS, JOINTS, anchors, box_size, channel_point, place, project, unproject
+from app.viewer.labels import (
+    CHANNELS,
+    NARROW_PX,
+    anchors,
+    box_size,
+    channel_point,
+    place,
+    project,
+    texts,
+    unproject,
+)
 
 __all__ = ["HIGHLIGHTS", "MM", "Highlight", "LegScene", "Mover", "qmul", "revolute_frames", "set_wxyz"]
 
@@ -47,6 +57,10 @@ BODY_OPACITY = 0.45
 LEADER = (120, 120, 120)
 LABEL_PERIOD_S = 0.1
 """A tab's labels are placed again at most this often after its camera or the pose moved."""
+LABEL_REST_S = 0.25
+"""A pose change places the labels once the leg has been still this long: labels sent while the
+leg moves (a drag, a slider held) cost a software-rendered page frames, and so the user's input
+its answer (`antleg bench --only feel`); they are context, read at rest."""
 CSS_HEIGHT_PX = 800.0
 """The tallest canvas (CSS px) assumed when the page reports more device pixels: a label's
 size is known in CSS px only, so on a high-density screen it is taken as larger, never smaller."""
@@ -100,6 +114,8 @@ class LegScene:
         self._label_inputs: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._label_cv = threading.Condition()
         self._label_dirty: set[int] = set()
+        self._label_due = 0.0
+        """When (monotonic s) the labels marked dirty may be placed: a moving pose pushes it on."""
         self._label_closed = False
         self.trail_period_s = 0.1
         """The trail is context, not feedback: redrawn at most this often (0: every pose)."""
@@ -240,8 +256,11 @@ class LegScene:
         self._mark(client.client_id)
 
     def relabel(self, pose: Pose) -> None:
-        """Place every tab's labels again for `pose` (called with the paced panels, not per drag event)."""
+        """Place every tab's labels again for `pose` once the leg rests (`LABEL_REST_S`; called with
+        the paced panels, not per drag event)."""
         with self._label_cv:
+            if pose.inputs != self._label_inputs:
+                self._label_due = time.monotonic() + LABEL_REST_S
             self._label_inputs = pose.inputs
             with self._lock:
                 self._label_dirty.update(self._tab_labels)
@@ -264,8 +283,11 @@ class LegScene:
         # 60 updates a second, and a label read a tenth of a second late still reads.
         while True:
             with self._label_cv:
-                while not self._label_closed and not self._label_dirty:
-                    self._label_cv.wait()
+                while not self._label_closed:
+                    wait = self._label_due - time.monotonic()
+                    if self._label_dirty and wait <= 0.0:
+                        break
+                    self._label_cv.wait(timeout=wait if self._label_dirty else None)
                 if self._label_closed:
                     return
                 dirty, self._label_dirty = self._label_dirty, set()
@@ -281,49 +303,58 @@ class LegScene:
         camera = tab.client.camera
         if not camera.image_height:
             return  # no camera reported yet: its first report places the labels
-        texts = CHANNELS + (JOINTS if tab.joints else ())
         height = min(float(camera.image_height), CSS_HEIGHT_PX)
+        width = height * float(camera.image_width) / float(camera.image_height)
+        shown = texts(self._leg, joints=tab.joints, narrow=width < NARROW_PX)
         lens = {
             "position": np.asarray(camera.position, dtype=float),
             "look_at": np.asarray(camera.look_at, dtype=float),
             "up": np.asarray(camera.up_direction, dtype=float),
             "fov": float(camera.fov),
-            "width_px": height * float(camera.image_width) / float(camera.image_height),
+            "width_px": width,
             "height_px": height,
         }
         where = anchors(self._leg, self._drawing, np.asarray(inputs))
-        points = np.array([where[t] for t in texts]) * MM
+        points = np.array([where[key] for key in shown]) * MM
         px, depth = project(points, **lens)
         depth = np.maximum(depth, 1e-3)
-        at = unproject(place(px, [box_size(t) for t in texts]), depth, **lens)
-        if tab.placed is not None and tab.placed.shape == at.shape and np.allclose(tab.placed, at, atol=1e-3):
+        at = unproject(place(px, [box_size(t) for t in shown.values()]), depth, **lens)
+        words = tuple(shown.values())
+        if (
+            tab.placed is not None
+            and tab.texts == words
+            and tab.placed.shape == at.shape
+            and np.allclose(tab.placed, at, atol=1e-3)
+        ):
             return  # nothing moved on this tab's screen: nothing to send
         tab.placed = at
         scene = tab.client.scene
         with tab.client.atomic():
-            if len(tab.labels) != len(texts):
+            if tab.texts != words:
                 for handle in tab.labels:
                     handle.remove()
                 if tab.leaders is not None:
                     tab.leaders.remove()
                 tab.labels = [
                     scene.add_label(
-                        f"/labels/{i}/{'channel' if t in CHANNELS else 'joint'}_label",
-                        t,
+                        f"/labels/{i}/{'channel' if key in CHANNELS else 'joint'}_label",
+                        text,
                         anchor="center-center",
                     )
-                    for i, t in enumerate(texts)
+                    for i, (key, text) in enumerate(shown.items())
                 ]
+                tab.texts = words
                 tab.leaders = scene.add_line_segments(
                     "/labels/leaders",
-                    points=np.zeros((len(texts), 2, 3), dtype=np.float32),
+                    points=np.zeros((len(words), 2, 3), dtype=np.float32),
                     colors=LEADER,
                     thickness=1.0,
                     thickness_units="screen",
                 )
             for handle, p in zip(tab.labels, at, strict=True):
                 handle.position = (float(p[0]), float(p[1]), float(p[2]))
-            tab.leaders.points = np.stack([points, at], axis=1).astype(np.float32)
+            if tab.leaders is not None:  # (added with the labels)
+                tab.leaders.points = np.stack([points, at], axis=1).astype(np.float32)
 
     def forget(self, client_id: int) -> None:
         """Drop a closed tab's variants (viser removed them with its connection)."""
@@ -438,6 +469,8 @@ class _TabLabels:
     joints: bool = False
     labels: list[viser.LabelHandle] = dataclasses.field(default_factory=list)
     leaders: viser.LineSegmentsHandle | None = None
+    texts: tuple[str, ...] = ()
+    """The texts of `labels` (a canvas made narrow or wide changes them)."""
     placed: np.ndarray | None = None
     """Where the labels were last put (scene units), so that an unchanged layout is not sent again."""
 
