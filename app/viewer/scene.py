@@ -58,9 +58,9 @@ LEADER = (120, 120, 120)
 LABEL_PERIOD_S = 0.1
 """A tab's labels are placed again at most this often after its camera or the pose moved."""
 LABEL_REST_S = 0.25
-"""A pose change places the labels once the leg has been still this long: labels sent while the
-leg moves (a drag, a slider held) cost a software-rendered page frames, and so the user's input
-its answer (`antleg bench --only feel`); they are context, read at rest."""
+"""A pose change places the labels once the leg has been still this long, and a drag of the
+gizmo once it ends: labels sent while the leg moves cost a software-rendered page frames, and
+so the user's input its answer (`antleg bench --only feel`); they are context, read at rest."""
 CSS_HEIGHT_PX = 800.0
 """The tallest canvas (CSS px) assumed when the page reports more device pixels: a label's
 size is known in CSS px only, so on a high-density screen it is taken as larger, never smaller."""
@@ -285,9 +285,14 @@ class LegScene:
             with self._label_cv:
                 while not self._label_closed:
                     wait = self._label_due - time.monotonic()
-                    if self._label_dirty and wait <= 0.0:
+                    with self._lock:
+                        dragging = self._dragging
+                    if self._label_dirty and wait <= 0.0 and not dragging:
                         break
-                    self._label_cv.wait(timeout=wait if self._label_dirty else None)
+                    # (A drag's end wakes the loop, `drag_ended`; while one lasts, it looks again
+                    # each period all the same.)
+                    timeout = LABEL_PERIOD_S if dragging else (wait if self._label_dirty else None)
+                    self._label_cv.wait(timeout=timeout)
                 if self._label_closed:
                     return
                 dirty, self._label_dirty = self._label_dirty, set()
@@ -457,8 +462,12 @@ class LegScene:
                 self._trail.visible = len(pose.trail) >= 2
 
     def drag_ended(self, pose: Pose) -> None:
-        """Put the gizmo back on the foot (the red marker keeps showing the refused target)."""
+        """Put the gizmo back on the foot (the red marker keeps showing the refused target), and
+        place the labels held back while the drag lasted."""
         self._gizmo.position = tuple(c * MM for c in pose.foot)
+        with self._label_cv:
+            self._label_due = 0.0
+            self._label_cv.notify()
 
 
 @dataclasses.dataclass

@@ -15,6 +15,7 @@ from labelboxes import label_boxes, overlapping
 from pages import close_notifications, open_app, wait_until
 
 from app.kinematics import Leg
+from app.viewer.labels import texts
 from app.viewer.serve import start
 
 pytestmark = pytest.mark.browser
@@ -70,9 +71,8 @@ def test_no_two_labels_overlap(page, app, button):
     wait_until(still, timeout=60.0)
     time.sleep(1.0)  # the page has drawn the new camera
     boxes = label_boxes(page)
-    assert sorted(b["text"] for b in boxes) == sorted(
-        ["ch1", "ch2", "ch3", "ch4", "A1 hip", "B1 knee", "B2", "C2", "C1 foot"]
-    )
+    # The channels with their hints (`ch1 · SFB-F a · femur`) and the joints.
+    assert sorted(b["text"] for b in boxes) == sorted(texts(app.controller.leg, joints=True).values())
     assert overlapping(boxes) == []
     # Every label is on the canvas left of the panel, where it can be read.
     for b in boxes:

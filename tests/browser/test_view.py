@@ -15,6 +15,7 @@ import pytest
 
 from app import workspace
 from app.kinematics import Leg
+from app.viewer.labels import texts
 from app.viewer.serve import start
 
 pytestmark = pytest.mark.browser
@@ -144,7 +145,10 @@ def test_opening_view_shows_both_five_bars_the_channels_and_no_overlay(page, app
     assert _count(img, BLUE) > 300, "SFB-C hidden"
     assert _count(img, GREEN) > 5000
     # Every shaft labelled with its channel in 3-D; the joint labels start hidden.
-    assert _labels(page, "channel_label") == {f"ch{ch}": True for ch in (1, 2, 3, 4)}
+    # The tab's own channel labels, each with its hint in brief (the shared ones stay hidden).
+    hints = texts(app.controller.leg, joints=False).values()
+    shown = _labels(page, "channel_label")
+    assert {t: shown.get(t) for t in hints} == dict.fromkeys(hints, True), shown
     joints = _labels(page, "joint_label")
     assert set(joints) == {"A1 hip", "B1 knee", "B2", "C2", "C1 foot"} and not any(joints.values())
     # Overlays are off at start, though the workspace is being computed in the background.
