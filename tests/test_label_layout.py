@@ -77,14 +77,14 @@ def test_unproject_inverts_project():
 
 def test_each_channel_label_says_its_shaft_five_bar_and_link_as_its_slider_hint_does():
     """The scene's channel labels carry the hint's words (viser labels have no tooltip): the five-bar
-    and branch of the shaft the label sits on, and the link that five-bar steers; the same words
-    open the slider's hint. A phone's narrow canvas shows the bare names (NARROW_PX)."""
+    and branch of the shaft the label sits on, as the slider's hint opens with them. A phone's
+    narrow canvas shows the bare names (NARROW_PX)."""
     wide, narrow = texts(LEG, joints=True), texts(LEG, joints=True, narrow=True)
     assert list(wide) == list(narrow) == list(CHANNELS + JOINTS)
     for ch in (1, 2, 3, 4):
         role = channel_roles(LEG)[ch - 1]
         tag = wide[f"ch{ch}"]
-        assert tag.startswith(f"ch{ch} ") and f"{role.sfb} {role.branch}" in tag and role.link in tag
+        assert tag == f"ch{ch} · {role.sfb} {role.branch}"
         assert f"{role.sfb}'s branch {role.branch}" in channel_hint(LEG, ch)
         assert narrow[f"ch{ch}"] == f"ch{ch}"
     assert [wide[j] for j in JOINTS] == list(JOINTS)

@@ -57,14 +57,15 @@ def channel_roles(leg: Leg) -> tuple[ChannelRole, ...]:
 
 def channel_tag(leg: Leg, channel: int) -> str:
     """A channel's hint in a few words, for its label in the scene (the label sits on its input
-    shaft): the five-bar and branch that shaft drives, and the link that five-bar steers.
+    shaft, on a leader from it): the five-bar and the branch that shaft drives (SFB-F steers the
+    femur, SFB-C the crank).
 
     Example:
         >>> [channel_tag(Leg(), ch) for ch in (1, 3)]
-        ['ch1 · SFB-F a · femur', 'ch3 · SFB-C b · crank']
+        ['ch1 · SFB-F a', 'ch3 · SFB-C b']
     """
     role = channel_roles(leg)[channel - 1]
-    return f"ch{channel} · {role.sfb} {role.branch} · {role.link}"
+    return f"ch{channel} · {role.sfb} {role.branch}"
 
 
 def foot_motion(leg: Leg, inputs: npt.ArrayLike, channel: int) -> npt.NDArray[np.float64]:

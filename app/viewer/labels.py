@@ -49,7 +49,7 @@ OUT_PX = 18.0
 """How far outside the farthest anchor the ring runs."""
 NARROW_PX = 600.0
 """A canvas narrower than this (CSS px, a phone's) labels the channels by name alone: with the
-hints, the ring of nine labels (joint labels on) is about 490 px across, wider than the screen."""
+hints, the ring of nine labels (joint labels on) is about 420 px across, wider than the screen."""
 
 Array = npt.NDArray[np.float64]
 
@@ -195,11 +195,11 @@ JOINTS = ("A1 hip", "B1 knee", "B2", "C2", "C1 foot")
 
 def texts(leg: Leg, *, joints: bool, narrow: bool = False) -> dict[str, str]:
     """The labels shown, as `anchors`' key → text: each channel with its hint (`channel_tag`:
-    "ch1 · SFB-F a · femur"), or its bare name on a `narrow` canvas; then the joints if asked.
+    "ch1 · SFB-F a"), or its bare name on a `narrow` canvas; then the joints if asked.
 
     Example:
         >>> list(texts(Leg(), joints=False).values())[1], texts(Leg(), joints=True, narrow=True)["ch2"]
-        ('ch2 · SFB-F b · femur', 'ch2')
+        ('ch2 · SFB-F b', 'ch2')
     """
     out = {name: name if narrow else channel_tag(leg, ch) for ch, name in enumerate(CHANNELS, start=1)}
     if joints:

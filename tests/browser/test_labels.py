@@ -71,7 +71,7 @@ def test_no_two_labels_overlap(page, app, button):
     wait_until(still, timeout=60.0)
     time.sleep(1.0)  # the page has drawn the new camera
     boxes = label_boxes(page)
-    # The channels with their hints (`ch1 · SFB-F a · femur`) and the joints.
+    # The channels with their hints (`ch1 · SFB-F a`) and the joints.
     assert sorted(b["text"] for b in boxes) == sorted(texts(app.controller.leg, joints=True).values())
     assert overlapping(boxes) == []
     # Every label is on the canvas left of the panel, where it can be read.
