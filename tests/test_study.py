@@ -291,6 +291,25 @@ def test_a_point_that_kills_every_worker_is_reported_failed(cluster, tmp_path):
     assert sorted(r["seed"] for r in read_results(tmp_path / "out").to_pylist()) == [12, 14]
 
 
+def test_a_payload_point_is_the_body_mass_sweep(cluster, tmp_path):
+    """`payload` on the cluster: the bracket `hexapod sim --sweep body-mass` finds on that seed."""
+    study = tmp_path / "p.toml"
+    study.write_text('measure = ["payload"]\n[vary]\nseed = [1]\n[fixed]\ngait = "tripod"\n')
+    out = tmp_path / "out"
+    code, _, err = _cli(["study", str(study), "--scheduler", cluster.address, "--out", str(out), "--json"])
+    assert code == 0, err
+    (row,) = read_results(out).to_pylist()
+    code, text, _ = _cli(["hexapod", "sim", "--gait", "tripod", "--sweep", "body-mass", "--seed", "1",
+                          "--json"])  # fmt: skip
+    assert code == 0
+    edge = json.loads(text)["gaits"]["tripod"]
+    assert edge["walks_at"] is not None and edge["fails_at"] is not None  # a real edge inside 1..400 g
+    assert _same(row["payload.walks_at_g"], edge["walks_at"], "walks_at")
+    assert _same(row["payload.fails_at_g"], edge["fails_at"], "fails_at")
+    assert row["payload.runs"] == edge["runs"] == 2 + 6  # both ends checked, then six halvings
+    assert row["payload.walks_at_g"] < row["payload.fails_at_g"]
+
+
 def test_a_dead_scheduler_is_one_line(tmp_path):
     study = tmp_path / "s.toml"
     study.write_text('measure = ["force"]')
@@ -317,6 +336,8 @@ def test_a_dead_scheduler_is_one_line(tmp_path):
         ('[sample]\nmethod = "sobol"\nn = 12\n[vary]\n"body.mass_g" = { low = 1, high = 2 }', "power of two"),
         ('[vary]\n"servo.deadband_us" = [10, 300]', "outside the key's own range"),
         ('[vary]\ngait = ["tripod", "gallop"]', "must be one of"),
+        ('measure = ["payload"]\n[settings]\nsweep_steps = 0', "`sweep_steps` must be within 1..20"),
+        ('measure = ["payload"]\n[vary]\n"body.mass_g" = [10, 20]', "sweeps the body's mass itself"),
     ],
 )  # fmt: skip
 def test_bad_study_files_are_one_line(tmp_path, text, words):

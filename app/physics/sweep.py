@@ -21,8 +21,10 @@ from collections.abc import Callable
 
 import msgspec
 
+from app.hexapod.frames import BodyPose
 from app.hexapod.gait import Gait
 from app.hexapod.robot import Robot
+from app.hexapod.walker import Velocity
 from app.physics.mjcf import ModelOptions
 from app.physics.walk import plan_walk, simulate
 
@@ -126,12 +128,28 @@ def body_mass_limit(
     steps: int = SWEEP_STEPS,
     seed: int = 0,
     seeds: tuple[int, ...] | None = None,
+    velocity: Velocity | None = None,
+    policy: str = "force",
+    offset: BodyPose | None = None,
 ) -> SweepResult:
-    """The heaviest body (g) with which `robot` walks `gait` on every seed (default: `seed` alone)."""
+    """The heaviest body (g) with which `robot` walks `gait` on every seed (default: `seed` alone).
+
+    `velocity`, `policy` and `offset` are `simulate`'s (a study's point walks its own command).
+    """
 
     def walk(mass_g: float, s: int) -> bool:
         heavier = with_body_mass(robot, mass_g)
-        return simulate(heavier, gait, cycles=SWEEP_CYCLES, options=options, seed=s).walks
+        run = simulate(
+            heavier,
+            gait,
+            velocity=velocity,
+            policy=policy,
+            offset=offset,
+            cycles=SWEEP_CYCLES,
+            options=options,
+            seed=s,
+        )
+        return run.walks
 
     walks = _Seeded(walk, seeds or (seed,))
     lo, hi = BODY_MASS_RANGE_G

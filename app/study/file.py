@@ -29,6 +29,7 @@ cycles = 2.0                   # sim: gait cycles per walk
 dt_s = 0.0005                  # sim: physics step
 workspace_step_mm = 1.0        # workspace: grid spacing
 check_rate_hz = 100.0          # check: ticks per second
+# sweep_steps = 6              # payload: bisection steps of the body-mass sweep
 ```
 
 `parse_study` checks the file's own shape (types, unknown keys, empty ranges, a range outside
@@ -69,9 +70,9 @@ __all__ = [
     "parse_study",
 ]
 
-MEASURES = ("workspace", "force", "check", "sim")
+MEASURES = ("workspace", "force", "check", "sim", "payload")
 """What a point can measure: the workspace volumes, the foot force at neutral, `hexapod check`,
-`hexapod sim`."""
+`hexapod sim`, and the walking payload of `hexapod sim --sweep body-mass`."""
 METHODS = ("grid", "sobol", "lhs")
 """How points are chosen."""
 METRIC_COLUMNS: dict[str, tuple[str, ...]] = {
@@ -103,6 +104,7 @@ METRIC_COLUMNS: dict[str, tuple[str, ...]] = {
         "sim.stance_slip_mm",
         "sim.loop_gap_mm",
     ),
+    "payload": ("payload.walks_at_g", "payload.fails_at_g", "payload.runs"),
 }
 """The columns each measurement fills (`app.study.measure` gives their types)."""
 MAX_SAMPLE = 1 << 20
@@ -170,6 +172,8 @@ class Settings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=
     """`workspace --reading` (theta3 or channel3)."""
     check_rate_hz: float = 100.0
     """`hexapod check --rate`."""
+    sweep_steps: int | None = None
+    """payload: bisection steps of the body-mass sweep (None: `hexapod sim --sweep`'s own, 6)."""
 
     def __post_init__(self) -> None:
         checks = (
@@ -181,6 +185,8 @@ class Settings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=
         for key, value, lo, hi in checks:
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"`{key}` must be a finite number within {lo:g}..{hi:g}, got {value}")
+        if self.sweep_steps is not None and not 1 <= self.sweep_steps <= 20:
+            raise ValueError(f"`sweep_steps` must be within 1..20, got {self.sweep_steps}")
         if self.reading not in ("theta3", "channel3"):
             raise ValueError(f"`reading` must be theta3 or channel3, got {self.reading!r}")
 
@@ -274,6 +280,8 @@ class StudyFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only
             if key in self.vary:
                 raise ValueError(f"[fixed] `{key}` is varied too: give it in one table")
             _check_values(f"[fixed] {key}", key, [value])
+        if "payload" in self.measure and ("body.mass_g" in self.vary or "body.mass_g" in self.fixed):
+            raise ValueError("`payload` sweeps the body's mass itself: leave `body.mass_g` out of the study")
         if ("scale" in self.vary or "scale" in self.fixed) and self.scaling is None:
             raise ValueError(
                 "`scale` needs a [scaling] table: mass_exponent and torque_exponent "

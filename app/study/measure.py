@@ -7,7 +7,11 @@ Each measurement is an existing antleg computation, called as its command calls 
 - `force`: `Leg.force_capability` at the neutral pose, straight down: `force.neutral_n`;
 - `check`: `app.hexapod.check.check_gait` (`antleg hexapod check`): `check.*`;
 - `sim`: `app.physics.walk.simulate` at `dt_s` for `cycles` (`antleg hexapod sim`, its run at
-  dt): `sim.*`.
+  dt): `sim.*`;
+- `payload`: `app.physics.sweep.body_mass_limit` at `dt_s` on the point's seed, `sweep_steps`
+  bisection steps (`antleg hexapod sim --sweep body-mass`): the heaviest body that walks
+  (`payload.walks_at_g`, NaN when not even 1 g does), the nearest that fails
+  (`payload.fails_at_g`, NaN when 400 g still walks) and the runs it took (`payload.runs`).
 
 A point whose computation refuses it (a walk past the caps, a gait the legs cannot reach, a
 simulation that diverged) is a result too: `status` "refused" and the one-line `error`.
@@ -36,6 +40,7 @@ from app import workspace as W
 from app.hexapod.check import check_gait
 from app.kinematics import Leg
 from app.physics.sim import SimulationDiverged
+from app.physics.sweep import SWEEP_STEPS, body_mass_limit
 from app.physics.walk import simulate
 from app.study.file import METRIC_COLUMNS
 from app.study.keys import Scaling, build
@@ -123,9 +128,9 @@ def _measure(task: Task) -> dict[str, Any]:
                 "check.max_leg_load_n": r.max_leg_load_n,
             }
         )
+    opt = point.options
+    opt = type(opt)(timestep_s=s["dt_s"], torque_scale=opt.torque_scale, friction=opt.friction)
     if "sim" in task.measure:
-        opt = point.options
-        opt = type(opt)(timestep_s=s["dt_s"], torque_scale=opt.torque_scale, friction=opt.friction)
         run = simulate(
             point.robot,
             walk.gait,
@@ -151,6 +156,24 @@ def _measure(task: Task) -> dict[str, Any]:
                 "sim.min_dynamic_margin_mm": run.min_dynamic_margin_m * 1e3,
                 "sim.stance_slip_mm": run.stance_slip_m * 1e3,
                 "sim.loop_gap_mm": run.loop_gap_m * 1e3,
+            }
+        )
+    if "payload" in task.measure:
+        edge = body_mass_limit(
+            point.robot,
+            walk.gait,
+            velocity=walk.velocity,
+            policy=point.policy,
+            offset=walk.offset,
+            options=opt,
+            steps=s["sweep_steps"] or SWEEP_STEPS,
+            seed=point.seed,
+        )
+        out.update(
+            {
+                "payload.walks_at_g": math.nan if edge.walks_at is None else edge.walks_at,
+                "payload.fails_at_g": math.nan if edge.fails_at is None else edge.fails_at,
+                "payload.runs": float(edge.runs),
             }
         )
     return out
