@@ -300,7 +300,7 @@ def test_a_payload_point_is_the_body_mass_sweep(cluster, tmp_path):
     assert code == 0, err
     (row,) = read_results(out).to_pylist()
     code, text, _ = _cli(["hexapod", "sim", "--gait", "tripod", "--sweep", "body-mass", "--seed", "1",
-                          "--json"])  # fmt: skip
+                          "--seeds", "1", "--json"])  # fmt: skip
     assert code == 0
     edge = json.loads(text)["gaits"]["tripod"]
     assert edge["walks_at"] is not None and edge["fails_at"] is not None  # a real edge inside 1..400 g
