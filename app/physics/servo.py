@@ -111,15 +111,52 @@ class ServoBank:
     def plan(self, steps: int, dt: float) -> Array:
         """The set points (steps, 24) rad of the next `steps` physics steps of dt each.
 
-        Row i is what `advance(dt)` returns at step i; once everything has arrived the rows
-        repeat the set point (nothing here depends on the simulated state: a walk's controls
-        are known before it is stepped).
+        Row i is what `advance(dt)` returns at step i, to the bit; once everything has arrived
+        the rows repeat the set point (nothing here depends on the simulated state: a walk's
+        controls are known before it is stepped). The same arithmetic as `advance`, done in
+        place on flat buffers, the set points written straight into the rows: a tick's steps
+        cost a fraction of as many `advance` calls.
         """
         out = np.empty((steps, 24))
         i = 0
-        while i < steps and not self.still:
-            out[i] = self.advance(dt).reshape(24)
-            i += 1
+        if not self.still and steps > 0:
+            if dt != self._dt:
+                self._dt, self._slew_step, self._speed_step = dt, self.slew_us_per_s * dt, self.speed * dt
+            slew, low_slew = self._slew_step.reshape(24), -self._slew_step.reshape(24)
+            speed, low_speed = self._speed_step.reshape(24), -self._speed_step.reshape(24)
+            band = self.deadband_us.reshape(24)
+            wanted = self.wanted_us.reshape(24)
+            sent = self.sent_us.reshape(24).copy()
+            held = self.held_us.reshape(24).copy()
+            target = self.target.reshape(24).copy()
+            setpoint = self.setpoint.reshape(24)
+            d = np.empty(24)
+            moved = np.empty(24, dtype=bool)
+            moving = bool((sent != wanted).any())
+            still = False
+            while i < steps and not still:
+                if moving:
+                    # sent + _clip(wanted − sent, slew), then `_hear`.
+                    np.subtract(wanted, sent, out=d)
+                    np.minimum(np.maximum(d, low_slew, out=d), slew, out=d)
+                    np.add(sent, d, out=sent)
+                    np.greater(np.abs(np.subtract(sent, held, out=d), out=d), band, out=moved)
+                    if moved.any():
+                        np.copyto(held, sent, where=moved)
+                        target = self.angles(held.reshape(6, 4)).reshape(24)
+                    moving = bool((sent != wanted).any())
+                row = out[i]
+                np.subtract(target, setpoint, out=d)
+                np.minimum(np.maximum(d, low_speed, out=d), speed, out=d)
+                np.add(setpoint, d, out=row)
+                setpoint = row
+                i += 1
+                still = not moving and bool((setpoint == target).all())
+            self.sent_us = sent.reshape(6, 4)
+            self.held_us = held.reshape(6, 4)
+            self.target = target.reshape(6, 4)
+            self.setpoint = setpoint.reshape(6, 4).copy()
+            self.still = still
         out[i:] = self.setpoint.reshape(24)
         return out
 
