@@ -74,7 +74,8 @@ def nearest_edge(polygon: npt.ArrayLike, point: npt.ArrayLike) -> tuple[float, A
 
 def _inward(poly: Array) -> Array:
     """The inward unit normal (m, 2) of each edge of a counter-clockwise polygon (m ≥ 3)."""
-    edge = np.roll(poly, -1, axis=0) - poly
+    # Each vertex's successor: `np.roll(poly, -1, axis=0)`, without its overhead on a few rows.
+    edge = np.concatenate([poly[1:], poly[:1]]) - poly
     length = np.hypot(edge[:, 0], edge[:, 1])
     # Counter-clockwise: the inside is to the left of each edge.
     return np.stack([-edge[:, 1], edge[:, 0]], axis=-1) / length[:, None]

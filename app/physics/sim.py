@@ -120,6 +120,10 @@ class Simulator:
         self._feet = np.array([_id(m, obj.mjOBJ_SITE, name_of(k, "foot")) for k in range(6)])
         self._foot_geoms = np.array([_id(m, obj.mjOBJ_GEOM, name_of(k, "foot")) for k in range(6)])
         self._ground = _id(m, obj.mjOBJ_GEOM, "ground")
+        self._foot_leg = np.full(m.ngeom, -1)
+        """Each geom's leg when it is that leg's foot, else -1."""
+        self._foot_leg[self._foot_geoms] = np.arange(6)
+        self._wrench = np.zeros(6)
         self._body = _id(m, obj.mjOBJ_BODY, ROOT_LINK)
         # The belly box and the six servo stacks: their touching the ground is a fall.
         base = {self._body} | {_id(m, obj.mjOBJ_BODY, name_of(k, ROOT_LINK)) for k in range(6)}
@@ -313,20 +317,25 @@ class Simulator:
         """(6, 3) the ground's force on each foot (N, world frame)."""
         m, d = self.model, self.data
         out = np.zeros((6, 3))
-        wrench = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g = {int(c.geom1), int(c.geom2)}
-            if self._ground not in g:
-                continue
-            other = (g - {self._ground}).pop() if len(g) > 1 else self._ground
-            hits = np.flatnonzero(self._foot_geoms == other)
-            if hits.size == 0:
-                continue
+        if d.ncon == 0:
+            return out
+        # The contacts between the ground and a foot, found over the arrays (not contact by
+        # contact), then summed in the contacts' order.
+        geom = d.contact.geom
+        g1, g2 = geom[:, 0], geom[:, 1]
+        ground1 = g1 == self._ground
+        other = np.where(ground1, g2, g1)
+        leg = self._foot_leg[other]
+        hits = np.flatnonzero((ground1 | (g2 == self._ground)) & (leg >= 0))
+        if hits.size == 0:
+            return out
+        frame = d.contact.frame
+        wrench = self._wrench
+        for i, k, up in zip(hits.tolist(), leg[hits].tolist(), ground1[hits].tolist(), strict=True):
             mujoco.mj_contactForce(m, d, i, wrench)
             # The contact frame's rows are its axes; its normal points from geom1 to geom2.
-            force = c.frame.reshape(3, 3).T @ wrench[:3]
-            out[hits[0]] += force if int(c.geom2) == other else -force
+            force = frame[i].reshape(3, 3).T @ wrench[:3]
+            out[k] += force if up else -force
         return out
 
     def belly_down(self) -> bool:
