@@ -40,6 +40,9 @@ from app.physics.walk import TICK_RATE_HZ, plan_walk, simulate
 
 TARGET = 0.8
 """A point's rate over bare MuJoCo stepping of the same model (issue 26)."""
+SEEDS = 3
+"""The seeds a physics point walks on: `antleg hexapod sim`'s default `--seeds`, one walk plan
+shared by all of them (`over_seeds`)."""
 REALTIME_TARGET = 3.0
 """Simulated seconds per CPU second the Physics switch needs with room to spare."""
 
@@ -91,6 +94,11 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     point_rate = sim_s / (cpu - build_cpu)
     sim_s, cpu = _point_cpu(robot, cycles, options, plan=plan)
     planned_rate = sim_s / (cpu - build_cpu)
+    # A physics point: the walk planned once, then walked on each of its seeds.
+    c0 = time.process_time()
+    shared = plan_walk(robot, tripod, cycles=cycles)
+    seeds_sim = sum(_point_cpu(robot, cycles, options, plan=shared, seed=s)[0] for s in range(SEEDS))
+    seeds_rate = seeds_sim / (time.process_time() - c0 - SEEDS * build_cpu)
     sim_s, cpu = _point_cpu(robot, cycles, options, stepping="loop")
     loop_rate = sim_s / (cpu - build_cpu)
     share = point_rate / bare_rate
@@ -117,11 +125,19 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
         ),
         Figure(
             "physics_point_over_bare",
-            "the point's rate over bare MuJoCo stepping",
+            "a single walk, its plan included, over bare MuJoCo stepping",
             share,
             "ratio",
             f">= {TARGET:g}",
             share >= TARGET,
+        ),
+        Figure(
+            "physics_seeds_point_over_bare",
+            f"a physics point over its {SEEDS} seeds: one walk plan, {SEEDS} walks (over_seeds)",
+            seeds_rate / bare_rate,
+            "ratio",
+            f">= {TARGET:g}",
+            seeds_rate / bare_rate >= TARGET,
         ),
         Figure(
             "physics_planned_over_bare",

@@ -380,7 +380,9 @@ class Leg:
         # so apply them last to first.
         reason = np.zeros(inputs.shape[:-1], dtype=np.uint8)
         for code in range(len(failures), 0, -1):
-            reason[np.broadcast_to(failures[code - 1], reason.shape)] = code
+            failing = failures[code - 1]
+            if failing.any():  # nearly always none: no mask to broadcast
+                reason[np.broadcast_to(failing, reason.shape)] = code
         return IKSolution(inputs=inputs, reason=reason, virtual=virtual)
 
     def explain(self, reason: Reason, foot: tuple[float, float, float] | npt.ArrayLike | None = None) -> str:

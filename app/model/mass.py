@@ -122,18 +122,19 @@ class MassModel:
         sigma, delta = 0.5 * (qa + qb), 0.5 * (qa - qb)
         z = sfb.SQRT3 * np.sin(delta)
         inv = 1.0 / np.sqrt(1.0 + z * z)
-        d = np.stack([np.cos(sigma) * inv, np.sin(sigma) * inv, z * inv], axis=-1)  # (…, 2, 3)
+        # The arrays below are filled in place where `np.stack` would build them: the same
+        # values, without its per-call cost on these small arrays.
+        d = np.empty((*qa.shape, 3))  # (…, 2, 3)
+        d[..., 0], d[..., 1], d[..., 2] = np.cos(sigma) * inv, np.sin(sigma) * inv, z * inv
         k = 0.5 * sfb.SQRT3
-        half = np.full(qa.shape, 0.5)
-        w = np.stack(
-            [
-                np.stack([-k * np.sin(qa), k * np.cos(qa), half], axis=-1),
-                np.stack([k * np.sin(qb), -k * np.cos(qb), half], axis=-1),
-            ],
-            axis=-3,
-        )  # (…, branch, s, 3)
-        dd = np.broadcast_to(d[..., None, :, :], w.shape)
-        basis = np.stack([w, dd, _cross(w, dd)], axis=-2)  # (…, branch, s, 3, 3)
+        w = np.empty((*q.shape[:-1], 2, 2, 3))  # (…, branch, s, 3)
+        w[..., 0, :, 0], w[..., 0, :, 1] = -k * np.sin(qa), k * np.cos(qa)
+        w[..., 1, :, 0], w[..., 1, :, 1] = k * np.sin(qb), -k * np.cos(qb)
+        w[..., 2] = 0.5
+        basis = np.empty((*w.shape, 3))  # (…, branch, s, 3, 3)
+        basis[..., 0, :] = w
+        basis[..., 1, :] = d[..., None, :, :]
+        basis[..., 2, :] = _cross(w, np.broadcast_to(d[..., None, :, :], w.shape))
         # Into the leg frame: each five-bar's frame rows are its x, y, z axes.
         total = np.einsum("bsk,...bski,sij->...j", t["distal"], basis, self._frames)
         d_leg = np.einsum("...si,sij->...sj", d, self._frames)
@@ -143,7 +144,9 @@ class MassModel:
         # Straight or folded leg: the plane is undefined; any normal of d1 serves the estimate.
         n = np.where(norm > 1e-9, n / np.maximum(norm, 1e-300), _cross(d1, np.array([0.0, 1.0, 0.0])))
         nn = np.broadcast_to(n[..., None, :], d_leg.shape)
-        total += np.einsum("kj,...kji->...i", t["links"], np.stack([d_leg, nn, _cross(d_leg, nn)], -2))
+        frames = np.empty((*d_leg.shape[:-1], 3, 3))
+        frames[..., 0, :], frames[..., 1, :], frames[..., 2, :] = d_leg, nn, _cross(d_leg, nn)
+        total += np.einsum("kj,...kji->...i", t["links"], frames)
         # Shafts turn about e_y: Rot(e_y, q)·c = (c_x cos q + c_z sin q, c_y, −c_x sin q + c_z cos q).
         cq, sq = np.cos(q), np.sin(q)
         c = t["shafts"]
@@ -170,7 +173,9 @@ def _cross(a: Array, b: Array) -> Array:
     """a × b over the last axis: numpy's `cross` costs several times more on small arrays."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0], out[..., 1], out[..., 2] = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    return out
 
 
 def _build(leg: Leg) -> MassModel:
