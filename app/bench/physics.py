@@ -1,11 +1,19 @@
 """Physics benchmark: a physics point's simulated seconds per CPU second, against bare MuJoCo.
 
-The point is what `antleg hexapod sim --json` and the study's `sim` measure run
-(`app.physics.walk.simulate`): the default robot walking a tripod from standing, the walker's
+A walk is what the study's `sim` measure runs for one seed (`app.physics.walk.simulate`):
+the default robot walking a tripod from standing, the walker's
 ticks at 50 Hz planned first (`plan_walk`), each tick's servo set points computed from its
 pulses (dead band, slew, top speed), MuJoCo stepping them in C (`mujoco.rollout`) at the
 converged step (0.5 ms), the loop gap, pose, feet, contact forces, fall and margins read every
 tick and the saturation of every physics step from the rollout's sensor data.
+
+**A physics point**, the one the target (>= 0.8 of bare MuJoCo) is for, is one walk measured
+over its seeds: the walk planned once (`plan_walk`: the walker does not depend on the simulated
+state), then walked on `SEEDS` (3) seeds at dt, as `over_seeds` does; its CPU time against bare
+MuJoCo's on the same 3 walks' steps. Also reported: a single walk with its plan (one seed, what
+a study task runs today: each seed is its own task and plans its own walk), the same walk with
+its plan given, and `antleg hexapod sim`'s point (one plan for the run at dt, its check at
+dt/2 and the 2 other seeds at dt) against bare MuJoCo on those steps (the dt/2 ones at dt/2).
 
 Baselines, in the same run, the same compiled model and the same number of steps:
 
@@ -18,12 +26,14 @@ Baselines, in the same run, the same compiled model and the same number of steps
 - **loop**: the same point stepped from Python, one `mj_step` call per physics step (the way a
   walk was stepped before; `stepping="loop"`), the same figures to the bit.
 
-Rates are CPU time, which a machine shared with other work distorts least. The point's time
-includes planning the walk but not compiling the model (reported on its own).
+Rates are CPU time, which a machine shared with other work distorts least. A walk's time
+includes planning it (where it is not shared) but not compiling the model: a warm compile and
+assembly (the lesser of two, reported on its own) is taken off each walk's time.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import mujoco
@@ -36,7 +46,7 @@ from app.hexapod.robot import Robot
 from app.kinematics import Leg
 from app.physics.mjcf import ModelOptions
 from app.physics.sim import Simulator
-from app.physics.walk import TICK_RATE_HZ, plan_walk, simulate
+from app.physics.walk import TICK_RATE_HZ, WalkPlan, plan_walk, simulate
 
 TARGET = 0.8
 """A point's rate over bare MuJoCo stepping of the same model (issue 26)."""
@@ -60,52 +70,89 @@ def _tick_ctrl(sim: Simulator, inputs: np.ndarray, steps: int) -> np.ndarray:
     return sim.servos.plan(steps, sim.model.opt.timestep)
 
 
+def _bare_cpu(robot: Robot, options: ModelOptions, plan: WalkPlan) -> tuple[float, float, Simulator]:
+    """(simulated s, CPU s) of MuJoCo alone stepping the walk's set points in one rollout (the
+    lesser of two runs), and the simulator whose compiled model it stepped."""
+    sim = Simulator(robot, options)
+    m, d = sim.model, sim.data
+    state = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS.value))
+    mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS.value)
+    warm = d.qacc_warmstart[None].copy()
+    standing = d.ctrl.copy()
+    per_tick = round(1.0 / (TICK_RATE_HZ * m.opt.timestep))
+    ctrl = np.concatenate([_tick_ctrl(sim, t.solution.inputs, per_tick) for t in plan.ticks])[None]
+    cpus = []
+    with mujoco.rollout.Rollout(nthread=0) as roller:
+        for _ in range(2):  # the lesser of two: the engine's own pace, the baseline at its best
+            c0 = time.process_time()
+            roller.rollout(m, d, state[None], ctrl, initial_warmstart=warm)
+            cpus.append(time.process_time() - c0)
+    cpu = min(cpus)
+    mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS.value)
+    d.ctrl[:] = standing
+    return ctrl.shape[1] * m.opt.timestep, cpu, sim
+
+
 def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     """The point's, the planned point's, the Python loop's and bare MuJoCo's rates."""
     del leg  # the hexapod's legs come from its robot file
     robot = Robot.default()
     options = ModelOptions()
+    half = dataclasses.replace(options, timestep_s=options.timestep_s / 2)
     tripod = GAITS["tripod"]
     cycles = (1.0 if quick else 4.0) / tripod.period_s
 
-    c0 = time.process_time()
-    bare = Simulator(robot, options)
-    build_cpu = time.process_time() - c0
+    # A model's compile and assembly, warm (the first compile of a run costs more): what each
+    # walk's own `Simulator` costs on top of its walk, taken off every walk's time below.
+    builds = []
+    for _ in range(2):
+        c0 = time.process_time()
+        Simulator(robot, options)
+        builds.append(time.process_time() - c0)
+    build_cpu = min(builds)
+    plan = plan_walk(robot, tripod, cycles=cycles)
+    bare_s, bare_cpu, bare = _bare_cpu(robot, options, plan)
+    _, half_cpu, _ = _bare_cpu(robot, half, plan)
     m, d = bare.model, bare.data
     steps = round(cycles * tripod.period_s / m.opt.timestep)
     state = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS.value))
     mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS.value)
-    warm = d.qacc_warmstart[None].copy()
-    plan = plan_walk(robot, tripod, cycles=cycles)
-    per_tick = round(1.0 / (TICK_RATE_HZ * m.opt.timestep))
-    walk_ctrl = np.concatenate([_tick_ctrl(bare, t.solution.inputs, per_tick) for t in plan.ticks])[None]
-    walk_steps = walk_ctrl.shape[1]
     with mujoco.rollout.Rollout(nthread=0) as roller:
         c0 = time.process_time()
-        roller.rollout(m, d, state[None], walk_ctrl, initial_warmstart=warm)
-        bare_cpu = time.process_time() - c0
-        c0 = time.process_time()
-        roller.rollout(m, d, state[None], np.tile(d.ctrl, (1, steps, 1)), initial_warmstart=warm)
+        roller.rollout(
+            m, d, state[None], np.tile(d.ctrl, (1, steps, 1)), initial_warmstart=d.qacc_warmstart[None].copy()
+        )
         standing_cpu = time.process_time() - c0
-    bare_rate = walk_steps * m.opt.timestep / bare_cpu
+    bare_rate = bare_s / bare_cpu
     standing_rate = steps * m.opt.timestep / standing_cpu
 
     sim_s, cpu = _point_cpu(robot, cycles, options)
     point_rate = sim_s / (cpu - build_cpu)
     sim_s, cpu = _point_cpu(robot, cycles, options, plan=plan)
     planned_rate = sim_s / (cpu - build_cpu)
-    # A physics point: the walk planned once, then walked on each of its seeds.
+    # A physics point: the walk planned once, then walked on each of its seeds at dt
+    # (`over_seeds`), against bare MuJoCo on the same steps.
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
-    seeds_sim = sum(_point_cpu(robot, cycles, options, plan=shared, seed=s)[0] for s in range(SEEDS))
-    seeds_rate = seeds_sim / (time.process_time() - c0 - SEEDS * build_cpu)
+    for s in range(SEEDS):
+        _point_cpu(robot, cycles, options, plan=shared, seed=s)
+    seeds_share = SEEDS * bare_cpu / (time.process_time() - c0 - SEEDS * build_cpu)
+    # `hexapod sim`'s point: the same plan for the run at dt, its check at dt/2 and the other
+    # seeds at dt (`figures`, then `over_seeds` with the first run given).
+    c0 = time.process_time()
+    shared = plan_walk(robot, tripod, cycles=cycles)
+    _point_cpu(robot, cycles, options, plan=shared)
+    _point_cpu(robot, cycles, half, plan=shared)
+    for s in range(1, SEEDS):
+        _point_cpu(robot, cycles, options, plan=shared, seed=s)
+    sim_share = (SEEDS * bare_cpu + half_cpu) / (time.process_time() - c0 - (SEEDS + 1) * build_cpu)
     sim_s, cpu = _point_cpu(robot, cycles, options, stepping="loop")
     loop_rate = sim_s / (cpu - build_cpu)
     share = point_rate / bare_rate
     return [
         Figure(
             "physics_realtime_factor",
-            f"a physics point (tripod walk, rollout, dt = {options.timestep_s:g} s): simulated s per CPU s",
+            f"a single walk (tripod, rollout, dt = {options.timestep_s:g} s, plan included): sim s per CPU s",
             point_rate,
             "x",
             f">= {REALTIME_TARGET:g}",
@@ -133,11 +180,17 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
         ),
         Figure(
             "physics_seeds_point_over_bare",
-            f"a physics point over its {SEEDS} seeds: one walk plan, {SEEDS} walks (over_seeds)",
-            seeds_rate / bare_rate,
+            f"a physics point: one walk plan, walked on {SEEDS} seeds at dt (over_seeds)",
+            seeds_share,
             "ratio",
             f">= {TARGET:g}",
-            seeds_rate / bare_rate >= TARGET,
+            seeds_share >= TARGET,
+        ),
+        Figure(
+            "physics_sim_point_over_bare",
+            f"hexapod sim's point: one plan, the run at dt, its dt/2 check, {SEEDS - 1} more seeds",
+            sim_share,
+            "ratio",
         ),
         Figure(
             "physics_planned_over_bare",
