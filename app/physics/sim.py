@@ -311,7 +311,7 @@ class Simulator:
 
     def saturated(self) -> npt.NDArray[np.bool_]:
         """(6, 4) True where a servo gives its full torque."""
-        return np.abs(self.servo_torques()) >= SATURATED * self.limit
+        return np.abs(self.data.actuator_force.reshape(6, 4)) >= self._saturation_force.reshape(6, 4)
 
     def foot_forces(self) -> Array:
         """(6, 3) the ground's force on each foot (N, world frame)."""

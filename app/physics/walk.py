@@ -36,9 +36,8 @@ import numpy.typing as npt
 
 from app.hexapod.frames import BodyPose
 from app.hexapod.gait import GAITS, Gait
-from app.hexapod.polygon import support_polygon
+from app.hexapod.polygon import support_and_margin
 from app.hexapod.robot import Robot
-from app.hexapod.stability import stability_margin
 from app.hexapod.walker import Tick, Velocity, Walker
 from app.physics.mjcf import ModelOptions
 from app.physics.sim import Simulator
@@ -556,13 +555,15 @@ def dynamic_margin(feet: Array, forces: Array) -> float:
     if not loaded.any():
         return -math.inf
     cop = (feet[loaded, :2] * fz[loaded, None]).sum(axis=0) / fz[loaded].sum()
-    polygon = support_polygon(feet[loaded, :2])
+    # The hull and the margin in one call, the margin in plain floats (the same value as
+    # `stability_margin`'s, without numpy's per-call cost on a handful of edges).
+    polygon, margin, _ = support_and_margin(feet[loaded, :2], cop.tolist())
     if len(polygon) < 3:  # a point or a segment: zero on it at best
         a, b = polygon[0], polygon[-1]
         ab = b - a
         t = float(np.clip((cop - a) @ ab / (ab @ ab), 0.0, 1.0)) if ab @ ab > 0 else 0.0
         return -float(np.linalg.norm(cop - (a + t * ab)))
-    return stability_margin(polygon, cop)
+    return margin
 
 
 def stance_slip(samples: list[Sample]) -> float:
