@@ -578,13 +578,12 @@ class Leg:
         q = np.asarray(inputs, dtype=float)
         da1, db1 = sfb.direction_derivatives(q[..., 0], q[..., 1])
         da2, db2 = sfb.direction_derivatives(q[..., 3], q[..., 2])
-        cols = [
-            self.femur * da1 @ self.frame_f,
-            self.femur * db1 @ self.frame_f,
-            -self.tibia * db2 @ self.frame_c,
-            -self.tibia * da2 @ self.frame_c,
-        ]
-        return np.stack(cols, axis=-1)
+        jac = np.empty((*q.shape[:-1], 3, 4))
+        jac[..., 0] = self.femur * da1 @ self.frame_f
+        jac[..., 1] = self.femur * db1 @ self.frame_f
+        jac[..., 2] = -self.tibia * db2 @ self.frame_c
+        jac[..., 3] = -self.tibia * da2 @ self.frame_c
+        return jac
 
     def force_capability(self, inputs: npt.ArrayLike, direction: npt.ArrayLike = (0.0, 0.0, -1.0)) -> Array:
         """The largest foot force (N) along `direction` with every |τ_i| ≤ torque_i.

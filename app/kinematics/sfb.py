@@ -120,7 +120,10 @@ def direction_derivatives(q_a: npt.ArrayLike, q_b: npt.ArrayLike) -> tuple[Array
     n2 = 1.0 + z * z
     n = np.sqrt(n2)
     # d = (cos σ, sin σ, z)/n with n = √(1 + z²); z depends on Δ only.
-    d_sigma = np.stack([-ss / n, cs / n, np.zeros_like(z)], axis=-1)
+    # (Filled in place where `np.stack` would build them: the same values, less per-call cost.)
+    d_sigma = np.empty((*z.shape, 3))
+    d_sigma[..., 0], d_sigma[..., 1], d_sigma[..., 2] = -ss / n, cs / n, 0.0
     dn = z * dz / n  # ∂n/∂Δ
-    d_delta = np.stack([-cs * dn / n2, -ss * dn / n2, (dz * n - z * dn) / n2], axis=-1)
+    d_delta = np.empty((*z.shape, 3))
+    d_delta[..., 0], d_delta[..., 1], d_delta[..., 2] = -cs * dn / n2, -ss * dn / n2, (dz * n - z * dn) / n2
     return 0.5 * (d_sigma + d_delta), 0.5 * (d_sigma - d_delta)
