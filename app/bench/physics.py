@@ -26,7 +26,9 @@ Baselines, in the same run, the same compiled model and the same number of steps
 - **loop**: the same point stepped from Python, one `mj_step` call per physics step (the way a
   walk was stepped before; `stepping="loop"`), the same figures to the bit.
 
-Rates are CPU time, which a machine shared with other work distorts least. A walk's time
+Rates are CPU time, which a machine shared with other work distorts least; each point is timed
+between two bare runs of the same walk and its ratio taken against their mean (the machine's
+pace drifts within a run), and the bare rate reported is the mean of all of them. A walk's time
 includes planning it (where it is not shared) but not compiling the model: a warm compile and
 assembly (the lesser of two, reported on its own) is taken off each walk's time.
 """
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import mujoco
 import mujoco.rollout
@@ -70,27 +73,32 @@ def _tick_ctrl(sim: Simulator, inputs: np.ndarray, steps: int) -> np.ndarray:
     return sim.servos.plan(steps, sim.model.opt.timestep)
 
 
-def _bare_cpu(robot: Robot, options: ModelOptions, plan: WalkPlan) -> tuple[float, float, Simulator]:
-    """(simulated s, CPU s) of MuJoCo alone stepping the walk's set points in one rollout (the
-    lesser of two runs), and the simulator whose compiled model it stepped."""
+def _bare(
+    robot: Robot, options: ModelOptions, plan: WalkPlan
+) -> tuple[Callable[[], float], float, Simulator]:
+    """MuJoCo alone on the walk's set points, all its steps in one rollout: a function giving the
+    CPU s of one such rollout (each from the same state), the simulated s, and the simulator
+    whose compiled model it steps."""
     sim = Simulator(robot, options)
     m, d = sim.model, sim.data
-    state = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS.value))
-    mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS.value)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+    state = np.empty(mujoco.mj_stateSize(m, full))
+    mujoco.mj_getState(m, d, state, full)
     warm = d.qacc_warmstart[None].copy()
     standing = d.ctrl.copy()
     per_tick = round(1.0 / (TICK_RATE_HZ * m.opt.timestep))
     ctrl = np.concatenate([_tick_ctrl(sim, t.solution.inputs, per_tick) for t in plan.ticks])[None]
-    cpus = []
-    with mujoco.rollout.Rollout(nthread=0) as roller:
-        for _ in range(2):  # the lesser of two: the engine's own pace, the baseline at its best
-            c0 = time.process_time()
-            roller.rollout(m, d, state[None], ctrl, initial_warmstart=warm)
-            cpus.append(time.process_time() - c0)
-    cpu = min(cpus)
-    mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS.value)
-    d.ctrl[:] = standing
-    return ctrl.shape[1] * m.opt.timestep, cpu, sim
+    roller = mujoco.rollout.Rollout(nthread=0)
+
+    def cpu() -> float:
+        c0 = time.process_time()
+        roller.rollout(m, d, state[None], ctrl, initial_warmstart=warm)
+        spent = time.process_time() - c0
+        mujoco.mj_setState(m, d, state, full)
+        d.ctrl[:] = standing
+        return spent
+
+    return cpu, ctrl.shape[1] * m.opt.timestep, sim
 
 
 def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
@@ -111,9 +119,9 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
         builds.append(time.process_time() - c0)
     build_cpu = min(builds)
     plan = plan_walk(robot, tripod, cycles=cycles)
-    bare_s, bare_cpu, bare = _bare_cpu(robot, options, plan)
-    _, half_cpu, _ = _bare_cpu(robot, half, plan)
-    m, d = bare.model, bare.data
+    bare, bare_s, bare_sim = _bare(robot, options, plan)
+    bare_half, _, _ = _bare(robot, half, plan)
+    m, d = bare_sim.model, bare_sim.data
     steps = round(cycles * tripod.period_s / m.opt.timestep)
     state = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS.value))
     mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS.value)
@@ -123,32 +131,44 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
             m, d, state[None], np.tile(d.ctrl, (1, steps, 1)), initial_warmstart=d.qacc_warmstart[None].copy()
         )
         standing_cpu = time.process_time() - c0
-    bare_rate = bare_s / bare_cpu
     standing_rate = steps * m.opt.timestep / standing_cpu
 
+    # Each point is timed between two bare runs of the same walk and set against their mean: a
+    # machine shared with other work changes pace within a run, and the ratio is then still
+    # that of neighbours.
+    bares = [bare()]
     sim_s, cpu = _point_cpu(robot, cycles, options)
+    bares.append(bare())
     point_rate = sim_s / (cpu - build_cpu)
+    share = point_rate / (bare_s / float(np.mean(bares[-2:])))
     sim_s, cpu = _point_cpu(robot, cycles, options, plan=plan)
-    planned_rate = sim_s / (cpu - build_cpu)
+    bares.append(bare())
+    planned_share = (sim_s / (cpu - build_cpu)) / (bare_s / float(np.mean(bares[-2:])))
     # A physics point: the walk planned once, then walked on each of its seeds at dt
     # (`over_seeds`), against bare MuJoCo on the same steps.
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
     for s in range(SEEDS):
         _point_cpu(robot, cycles, options, plan=shared, seed=s)
-    seeds_share = SEEDS * bare_cpu / (time.process_time() - c0 - SEEDS * build_cpu)
+    seeds_cpu = time.process_time() - c0 - SEEDS * build_cpu
+    bares.append(bare())
+    seeds_share = SEEDS * float(np.mean(bares[-2:])) / seeds_cpu
     # `hexapod sim`'s point: the same plan for the run at dt, its check at dt/2 and the other
     # seeds at dt (`figures`, then `over_seeds` with the first run given).
+    halves = [bare_half()]
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
     _point_cpu(robot, cycles, options, plan=shared)
     _point_cpu(robot, cycles, half, plan=shared)
     for s in range(1, SEEDS):
         _point_cpu(robot, cycles, options, plan=shared, seed=s)
-    sim_share = (SEEDS * bare_cpu + half_cpu) / (time.process_time() - c0 - (SEEDS + 1) * build_cpu)
+    sim_cpu = time.process_time() - c0 - (SEEDS + 1) * build_cpu
+    halves.append(bare_half())
+    bares.append(bare())
+    sim_share = (SEEDS * float(np.mean(bares[-2:])) + float(np.mean(halves))) / sim_cpu
     sim_s, cpu = _point_cpu(robot, cycles, options, stepping="loop")
     loop_rate = sim_s / (cpu - build_cpu)
-    share = point_rate / bare_rate
+    bare_rate = bare_s / float(np.mean(bares))
     return [
         Figure(
             "physics_realtime_factor",
@@ -195,7 +215,7 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
         Figure(
             "physics_planned_over_bare",
             "the same point with its walk already planned (a dt/2 run, another seed, a torque step)",
-            planned_rate / bare_rate,
+            planned_share,
             "ratio",
         ),
         Figure(
