@@ -136,7 +136,13 @@ def test_bench_section_measures_the_point_beside_bare_stepping_and_the_loop():
     point, bare = figures_["physics_realtime_factor"], figures_["physics_bare_realtime_factor"]
     loop = figures_["physics_loop_realtime_factor"]
     assert point.value > 0 and bare.value > 0 and loop.value > 0 and point.target == ">= 3"
+    # Each share is against the bare runs beside it, not the run's mean bare rate: positive,
+    # finite, and the single walk and the 3-seed point carry the target.
     share = figures_["physics_point_over_bare"]
-    assert share.target == ">= 0.8" and share.value == pytest.approx(point.value / bare.value)
+    seeds = figures_["physics_seeds_point_over_bare"]
+    assert share.target == ">= 0.8" and seeds.target == ">= 0.8"
+    for key in ("point", "seeds_point", "sim_point", "planned"):
+        value = figures_[f"physics_{key}_over_bare"].value
+        assert math.isfinite(value) and value > 0, key
     assert figures_["physics_point_over_loop"].value == pytest.approx(point.value / loop.value)
     assert figures_["physics_bare_standing_realtime_factor"].value > 0
