@@ -73,7 +73,6 @@ def run_async(coro: Coroutine[Any, Any, T]) -> T:
     return out["value"]  # type: ignore[return-value]
 
 
-
 @dataclass
 class Client:
     """What one client saw: channels, and per topic [(receive time ns, payload bytes)]."""

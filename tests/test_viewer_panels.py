@@ -274,8 +274,15 @@ def test_on_a_phone_the_leg_is_framed_above_the_bottom_sheet():
     fov, aspect = math.radians(45.0), 390.0 / 844.0
     centre, radius = np.array([5.0, -3.0, -20.0]), 30.0
     right, below = cover(390.0, 844.0)
-    view = fit_view((0.6, -1.0, 0.9), centre=centre, radius=radius, fov=fov, aspect=aspect, covered=right,
-                    covered_below=below)
+    view = fit_view(
+        (0.6, -1.0, 0.9),
+        centre=centre,
+        radius=radius,
+        fov=fov,
+        aspect=aspect,
+        covered=right,
+        covered_below=below,
+    )
     d = np.subtract(view.look_at, view.position)
     depth = np.linalg.norm(d)
     fwd = d / depth

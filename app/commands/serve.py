@@ -61,9 +61,7 @@ def run(args: argparse.Namespace) -> int:
     leg = Leg(spec)
     live = getattr(args, "foxglove", None) is not None
     with outputs.people_on_stderr():
-        recorder = open_log(
-            args, leg_info(leg, rate_hz=50.0), outputs=outputs, ticks_from_commands=not live
-        )
+        recorder = open_log(args, leg_info(leg, rate_hz=50.0), outputs=outputs, ticks_from_commands=not live)
         with logged_run(recorder) as end:
             code = _serve(args, spec.name, leg, recorder)
             end.how = "the server stopped"

@@ -230,9 +230,7 @@ class Bridge:
                 if fault is not None:
                     raise HardwareError(fault)
                 lim = driver.limits
-                span = ", ".join(
-                    f"{a / 4:g}..{b / 4:g}" for a, b in zip(lim.min_q, lim.max_q, strict=True)
-                )
+                span = ", ".join(f"{a / 4:g}..{b / 4:g}" for a, b in zip(lim.min_q, lim.max_q, strict=True))
                 why = config if config != "pending" else f"no answer within {wait_s:g} s"
                 raise HardwareError(
                     f"the board did not take its CONFIG ({why}): it cannot carry this leg's limits "

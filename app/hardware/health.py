@@ -268,4 +268,3 @@ def trouble(
     if not s.armed:
         return next((w for w in s.warnings if "on its own" in w), f"the board is {s.state}")
     return None
-
