@@ -14,44 +14,21 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-
-from app.kinematics import Leg
-from app.viewer.serve import start
+from pages import app_page, leg_app
 
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=False)
-    yield leg_app
-    leg_app.close()
+    with leg_app() as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def page(browser, app) -> Iterator[object]:
-    page = browser.new_page()
-    page.goto(app.server.url())
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
-    page.get_by_text("Readouts").wait_for(timeout=60_000)
-    _close_notifications(page)
-    yield page
-    page.close()
-
-
-def _close_notifications(page) -> None:
-    deadline = time.monotonic() + 5
-    while time.monotonic() < deadline:
-        notes = page.locator(".mantine-Notification-root")
-        if notes.count() == 0:
-            time.sleep(0.3)
-            if page.locator(".mantine-Notification-root").count() == 0:
-                return
-            continue
-        try:
-            notes.first.locator("button").first.click(timeout=1000)
-        except Exception:
-            time.sleep(0.2)
+    with app_page(browser, app.server.url()) as page:
+        yield page
 
 
 def _control_id(page, label: str) -> str:

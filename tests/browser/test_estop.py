@@ -20,14 +20,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pages import close_notifications, open_app, wait_until
+from pages import close_notifications, leg_app, native_board, open_app, wait_until
 
 from app.boards.simboard import SimBoard
 from app.hexapod.robot import Robot
-from app.kinematics import Leg
 from app.viewer.hexapod import start as start_hexapod
 from app.viewer.panels.safety import ESTOPPED
-from app.viewer.serve import start
 
 pytestmark = pytest.mark.browser
 OUT = Path(__file__).resolve().parents[2] / "out"
@@ -51,18 +49,14 @@ _WATCH = """() => {
 
 @pytest.fixture(scope="module")
 def board() -> Iterator[tuple[SimBoard, str]]:
-    sim = SimBoard(protocol="native")
-    path = sim.start()
-    yield sim, path
-    sim.stop()
+    with native_board() as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def app(board) -> Iterator[object]:
-    _, path = board
-    leg_app = start(Leg(), host="127.0.0.1", port=0, serial=path, protocol="native", compute_workspace=False)
-    yield leg_app
-    leg_app.close()
+    with leg_app(serial=board[1], protocol="native") as served:
+        yield served
 
 
 def _estop(page, app):

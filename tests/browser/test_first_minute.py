@@ -12,10 +12,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from pages import close_notifications, open_app, wait_until
-
-from app.kinematics import Leg
-from app.viewer.serve import start
+from pages import close_notifications, leg_app, open_app, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -54,9 +51,8 @@ def _settled(page, app) -> None:
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=False)
-    yield leg_app
-    leg_app.close()
+    with leg_app() as served:
+        yield served
 
 
 def test_reload_mid_drag_at_the_edge_then_drag_back_and_type(browser, app):

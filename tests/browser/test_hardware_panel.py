@@ -12,30 +12,25 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from pages import close_notifications, open_app, wait_until
+from pages import close_notifications, leg_app, native_board, open_app, wait_until
 
 from app.boards.simboard import SimBoard
 from app.kinematics import Leg
 from app.legfile import load_leg, parse_leg
-from app.viewer.serve import start
 
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture(scope="module")
 def board() -> Iterator[tuple[SimBoard, str]]:
-    sim = SimBoard(protocol="native")
-    path = sim.start()
-    yield sim, path
-    sim.stop()
+    with native_board() as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def app(board) -> Iterator[object]:
-    _, path = board
-    leg_app = start(Leg(), host="127.0.0.1", port=0, serial=path, protocol="native", compute_workspace=False)
-    yield leg_app
-    leg_app.close()
+    with leg_app(serial=board[1], protocol="native") as served:
+        yield served
 
 
 @pytest.fixture(scope="module")

@@ -14,9 +14,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-
-from app.hexapod.robot import Robot
-from app.viewer.hexapod import start
+from pages import app_page, hexapod_app
 
 pytestmark = pytest.mark.browser
 
@@ -26,21 +24,15 @@ FEMUR = "/world/hexapod/body/femur_R"
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    # 25 Hz: the same app at half the messages, so the software-rendered page keeps up.
-    hex_app = start(Robot.default(), host="127.0.0.1", port=0, rate_hz=25.0)
-    yield hex_app
-    hex_app.close()
+    with hexapod_app() as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def page(browser, app) -> Iterator[object]:
-    page = browser.new_page()
-    page.goto(app.server.url())
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
-    page.get_by_text("static stability margin").wait_for(timeout=60_000)
-    page.wait_for_function(f"() => window.__viserMutable.nodeRefFromName['{FEMUR}']", timeout=60_000)
-    yield page
-    page.close()
+    with app_page(browser, app.server.url(), ready="static stability margin") as page:
+        page.wait_for_function(f"() => window.__viserMutable.nodeRefFromName['{FEMUR}']", timeout=60_000)
+        yield page
 
 
 def _wait_until(predicate, timeout: float = 20.0, what: str = "condition") -> None:

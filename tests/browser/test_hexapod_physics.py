@@ -12,9 +12,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-
-from app.hexapod.robot import Robot
-from app.viewer.hexapod import start
+from pages import app_page, hexapod_app
 
 pytestmark = pytest.mark.browser
 
@@ -24,19 +22,14 @@ GHOST = "/world/physics/ghost"
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    hex_app = start(Robot.default(), host="127.0.0.1", port=0, rate_hz=25.0)
-    yield hex_app
-    hex_app.close()
+    with hexapod_app() as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def page(browser, app) -> Iterator[object]:
-    page = browser.new_page()
-    page.goto(app.server.url())  # with its token
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
-    page.get_by_text("Restart physics").wait_for(timeout=60_000)
-    yield page
-    page.close()
+    with app_page(browser, app.server.url(), ready="Restart physics") as page:  # with its token
+        yield page
 
 
 def _wait_until(predicate, timeout: float = 30.0, what: str = "condition") -> None:

@@ -12,11 +12,9 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 from labelboxes import label_boxes, overlapping
-from pages import close_notifications, open_app, wait_until
+from pages import app_page, leg_app, wait_until
 
-from app.kinematics import Leg
 from app.viewer.labels import texts
-from app.viewer.serve import start
 
 pytestmark = pytest.mark.browser
 
@@ -25,23 +23,18 @@ PRESETS = {"¾ view": "three-quarter", "front": "front", "side": "side", "top": 
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=False)
-    yield leg_app
-    leg_app.close()
+    with leg_app() as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def page(browser, app) -> Iterator[object]:
-    page = browser.new_page()
-    page.set_viewport_size({"width": 1280, "height": 800})
-    open_app(page, app.server.url())
-    close_notifications(page)
-    wait_until(lambda: len(app.tabs) == 1)
-    uuid = page.locator("label", has_text="joint labels").first.get_attribute("for")
-    page.locator(f'[id="{uuid}"]').check()
-    wait_until(lambda: len(label_boxes(page)) == 9)
-    yield page
-    page.close()
+    with app_page(browser, app.server.url()) as page:
+        wait_until(lambda: len(app.tabs) == 1)
+        uuid = page.locator("label", has_text="joint labels").first.get_attribute("for")
+        page.locator(f'[id="{uuid}"]').check()
+        wait_until(lambda: len(label_boxes(page)) == 9)
+        yield page
 
 
 @pytest.mark.parametrize("button", list(PRESETS))

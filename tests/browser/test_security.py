@@ -13,7 +13,7 @@ from collections.abc import Iterator
 
 import pytest
 import viser
-from pages import open_app
+from pages import leg_app, open_app
 
 from app.kinematics import Leg
 from app.viewer.serve import start
@@ -63,9 +63,8 @@ def _other_site() -> Iterator[str]:
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
     # Without a token, so that the Origin check and the frame rule are what these tests meet.
-    leg_app = start(Leg(), host="127.0.0.1", port=0, token=NO_TOKEN, compute_workspace=False)
-    yield leg_app
-    leg_app.close()
+    with leg_app(token=NO_TOKEN) as served:
+        yield served
 
 
 def test_on_loopback_a_page_without_the_token_is_refused(browser):

@@ -11,10 +11,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from pages import close_notifications, open_app, wait_until
-
-from app.kinematics import Leg
-from app.viewer.serve import start
+from pages import close_notifications, leg_app, open_app, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -23,9 +20,8 @@ _TREE = "(t => typeof t.getState === 'function' ? t.getState() : t)(window.__vis
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=True)
-    yield leg_app
-    leg_app.close()
+    with leg_app(compute_workspace=True) as served:
+        yield served
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,10 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from pages import app_page, leg_app
 
 from app import workspace
-from app.kinematics import Leg
 from app.viewer.labels import texts
-from app.viewer.serve import start
 
 pytestmark = pytest.mark.browser
 
@@ -27,33 +26,15 @@ GREEN = (56, 168, 107)  # the parallelogram
 
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
-    leg_app = start(Leg(), host="127.0.0.1", port=0, compute_workspace=True)
-    yield leg_app
-    leg_app.close()
+    with leg_app(compute_workspace=True) as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def page(browser, app) -> Iterator[object]:
-    page = browser.new_page()
-    page.set_viewport_size({"width": 1280, "height": 800})
-    page.goto(app.server.url())
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
-    page.get_by_text("Readouts").wait_for(timeout=60_000)
-    _close_notifications(page)
-    time.sleep(2.0)
-    yield page
-    page.close()
-
-
-def _close_notifications(page) -> None:
-    for _ in range(20):
-        notes = page.locator(".mantine-Notification-root")
-        if notes.count() == 0:
-            return
-        try:
-            notes.first.locator("button").first.click(timeout=1000)
-        except Exception:
-            time.sleep(0.2)
+    with app_page(browser, app.server.url()) as page:
+        time.sleep(2.0)
+        yield page
 
 
 def _wait_until(predicate, timeout: float = 20.0) -> None:
