@@ -71,7 +71,7 @@ def _cluster_wall(plan: Plan, workers: int) -> tuple[float, float]:
 def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     """Serial points, one worker, two workers: overhead per point, speed-up, points per hour."""
     del leg  # the points use the default robot
-    n = 4 if quick else 8
+    n = 4 if quick else 24
     plan = _plan(n)
     run_point(plan.tasks[0])  # this process's imports and caches, off the clock
     cpu0 = time.process_time()
