@@ -1,4 +1,5 @@
-"""No two labels overlap on screen away from the home pose: 20 reachable poses × the ¾ and front views.
+"""No two labels overlap on screen away from the home pose: 200 reachable poses, 100 in each of the ¾
+and front views.
 
 Poses are set through the controller; the labels' boxes are measured in the page
 (tests/browser/labelboxes.py) once they have stopped moving.
@@ -19,11 +20,12 @@ from app.kinematics import Leg
 pytestmark = pytest.mark.browser
 
 PRESETS = {"¾ view": "three-quarter", "front": "front"}
+POSES_PER_VIEW = 100
 
 
-def _poses(leg: Leg, count: int) -> list[np.ndarray]:
+def _poses(leg: Leg, count: int, *, seed: int) -> list[np.ndarray]:
     # Mostly at the limits: stretched and abducted poses are where labels crowded.
-    rng = np.random.default_rng(28)
+    rng = np.random.default_rng(seed)
     poses: list[np.ndarray] = []
     while len(poses) < count:
         u = rng.choice([-1.0, -0.7, 0.7, 1.0], size=4) * rng.uniform(0.8, 1.0, size=4)
@@ -54,7 +56,7 @@ def _settled(page) -> list[dict]:
     last: list[list[dict]] = [label_boxes(page)]
 
     def still() -> bool:
-        time.sleep(0.4)
+        time.sleep(0.25)
         now = label_boxes(page)
         same = len(now) == len(last[-1]) and all(
             abs(a["left"] - b["left"]) < 0.5 and abs(a["top"] - b["top"]) < 0.5
@@ -70,7 +72,7 @@ def _settled(page) -> list[dict]:
 def test_labels_apart_in_stretched_and_abducted_poses(page, app):
     client = next(iter(app.server.get_clients().values()))
     crowded = []
-    for button, preset in PRESETS.items():
+    for k, (button, preset) in enumerate(PRESETS.items()):
         page.get_by_role("button", name=button, exact=True).click()
         expected = np.array(app.view.preset(preset, client.camera).direction)
 
@@ -79,7 +81,7 @@ def test_labels_apart_in_stretched_and_abducted_poses(page, app):
             return bool(np.allclose(d / np.linalg.norm(d), expected, atol=1e-3))
 
         wait_until(looks_along, timeout=60.0)
-        for q in _poses(app.leg, 20):
+        for q in _poses(app.leg, POSES_PER_VIEW, seed=28 + k):  # other poses in each view
             app.controller.set_inputs(tuple(float(v) for v in q), source="jog")
             time.sleep(0.3)  # the pose reaches the page, then the labels are placed for it
             boxes = _settled(page)
