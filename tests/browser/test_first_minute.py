@@ -8,7 +8,8 @@ at its projected place on the screen, not messages sent for it.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -106,17 +107,24 @@ def test_reload_mid_drag_at_the_edge_then_drag_back_and_type(browser, app):
         app.controller.home()
 
 
-def test_on_a_phone_the_leg_gizmo_and_estop_are_on_screen_and_a_touch_drag_moves_the_foot(browser, app):
-    app.controller.home()
+def _phone(browser) -> tuple[Any, Callable[..., None]]:
+    """A 390×844 page with touch input, and `touch(kind, at)`: one touch event through chromium's
+    own input pipeline, as a finger makes it (`at` None for the end of the touch)."""
     page = browser.new_page()
     page.set_viewport_size({"width": 390, "height": 844})
     cdp = page.context.new_cdp_session(page)
     cdp.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 1})
 
     def touch(kind: str, at: np.ndarray | None = None) -> None:
-        # One touch event through chromium's own input pipeline, as a finger makes it.
         points = [] if at is None else [{"x": float(at[0]), "y": float(at[1]), "id": 1}]
         cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+
+    return page, touch
+
+
+def test_on_a_phone_the_leg_gizmo_and_estop_are_on_screen_and_a_touch_drag_moves_the_foot(browser, app):
+    app.controller.home()
+    page, touch = _phone(browser)
 
     try:
         open_app(page, app.server.url())
@@ -163,14 +171,7 @@ def test_on_a_phone_the_panel_folds_to_a_bar_with_estop_live_and_the_leg_in_the_
     its own centre, and a tap on it reaches the server; a touch drag moves the foot; Unfold gives
     the panel back."""
     app.controller.home()
-    page = browser.new_page()
-    page.set_viewport_size({"width": 390, "height": 844})
-    cdp = page.context.new_cdp_session(page)
-    cdp.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 1})
-
-    def touch(kind: str, at: np.ndarray | None = None) -> None:
-        points = [] if at is None else [{"x": float(at[0]), "y": float(at[1]), "id": 1}]
-        cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+    page, touch = _phone(browser)
 
     estop_id = app.hardware.estop._impl.uuid
     try:
