@@ -122,6 +122,17 @@ def _phone(browser) -> tuple[Any, Callable[..., None]]:
     return page, touch
 
 
+def _drag_foot_forward(page, touch: Callable[..., None], app, foot: np.ndarray) -> None:
+    """A finger on the gizmo's x arrow drags the foot (`foot`, mm) forward: it moves, reachable."""
+    grab, to = _screen(page, [foot + np.array([8.0, 0, 0]), foot + np.array([12.0, 0, 0])])
+    touch("touchStart", grab)
+    for k in range(1, 9):
+        touch("touchMove", grab + (to - grab) * k / 8)
+    touch("touchEnd")
+    wait_until(lambda: app.controller.pose.foot[0] * 1e3 > foot[0] + 1.0)
+    assert app.controller.pose.target_reachable
+
+
 def test_on_a_phone_the_leg_gizmo_and_estop_are_on_screen_and_a_touch_drag_moves_the_foot(browser, app):
     app.controller.home()
     page, touch = _phone(browser)
@@ -143,14 +154,7 @@ def test_on_a_phone_the_leg_gizmo_and_estop_are_on_screen_and_a_touch_drag_moves
         for x, y in _screen(page, [np.zeros(3), leg, foot, gizmo_tip]):
             # The hip, the leg's middle, the foot and the gizmo: on screen, above the sheet.
             assert 0 <= x <= 390 and 0 <= y <= sheet_top, (x, y)
-        # A finger on the gizmo's x arrow drags the foot forward.
-        grab, to = _screen(page, [foot + np.array([8.0, 0, 0]), foot + np.array([12.0, 0, 0])])
-        touch("touchStart", grab)
-        for k in range(1, 9):
-            touch("touchMove", grab + (to - grab) * k / 8)
-        touch("touchEnd")
-        wait_until(lambda: app.controller.pose.foot[0] * 1e3 > foot[0] + 1.0)
-        assert app.controller.pose.target_reachable
+        _drag_foot_forward(page, touch, app, foot)
     finally:
         page.close()
         app.controller.home()
@@ -210,14 +214,7 @@ def test_on_a_phone_the_panel_folds_to_a_bar_with_estop_live_and_the_leg_in_the_
             [estop_id, float(centre[0]), float(centre[1])],
         )
         assert ours, "something covers E-STOP with the panel folded"
-        # A finger on the gizmo's x arrow drags the foot forward.
-        grab, to = _screen(page, [foot + np.array([8.0, 0, 0]), foot + np.array([12.0, 0, 0])])
-        touch("touchStart", grab)
-        for k in range(1, 9):
-            touch("touchMove", grab + (to - grab) * k / 8)
-        touch("touchEnd")
-        wait_until(lambda: app.controller.pose.foot[0] * 1e3 > foot[0] + 1.0)
-        assert app.controller.pose.target_reachable
+        _drag_foot_forward(page, touch, app, foot)
         taken = len(app.hardware.safety.taken)
         touch("touchStart", centre)
         touch("touchEnd")
