@@ -8,22 +8,14 @@ and the Thumb encoding, and stops the engine before an unaligned one (the store 
 on the chip). A memory hook, the obvious way, costs every access some 400 ns even in C (unicorn
 recovers the guest PC for each access it hands a hook: measured, 17-24 % of the emulator's time
 at 50 Hz SET_TARGETS, 320 000 accesses per emulated second); the code hook costs a few per cent.
-The C is compiled into the user's own cache folder (`$XDG_CACHE_HOME/antleg`, never a shared one:
-a library loaded from it runs as the user), keyed by the source's hash. Without a C compiler the
-check is a memory hook in Python, at half the emulator's speed; it sees the access itself, so an
+The C is compiled into the user's own cache folder (`app.boards.emulator.native`). Without a C
+compiler the check is a memory hook in Python, at half the emulator's speed; it sees the access itself, so an
 unaligned store there lands before the fault.
 """
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import functools
-import hashlib
-import os
-import shutil
-import stat
-import subprocess
 from pathlib import Path
 
 from unicorn import UC_HOOK_CODE, UC_HOOK_MEM_READ, UC_HOOK_MEM_WRITE, UC_MEM_WRITE, Uc, UcError
@@ -31,7 +23,9 @@ from unicorn import arm_const as arm
 from unicorn.unicorn_py3.unicorn import uc_hook_h
 from unicorn.unicorn_py3.unicorn import uclib as _uclib
 
-__all__ = ["Unaligned", "native_library"]
+from app.boards.emulator.native import native_library
+
+__all__ = ["Unaligned"]
 
 SOURCE = Path(__file__).with_name("memcheck.c")
 
@@ -56,52 +50,6 @@ class _State(ctypes.Structure):
         ("cache", ctypes.c_void_p),
         ("regs", ctypes.c_int32 * 9),
     ]
-
-
-def _ours(path: Path) -> bool:
-    """True if `path` exists, is ours and no one else may write it (a library we load runs as us)."""
-    try:
-        st = path.lstat()
-    except OSError:
-        return False
-    kind_ok = stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode)
-    return kind_ok and st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
-
-
-def _cache_dir() -> Path | None:
-    """The user's own cache folder for the built check (never a shared one such as /tmp), or None."""
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    cache = Path(base) / "antleg"
-    try:
-        cache.mkdir(mode=0o700, parents=True, exist_ok=True)
-    except OSError:
-        return None
-    return cache if _ours(cache) else None
-
-
-@functools.cache
-def native_library(source: Path) -> ctypes.CDLL | None:
-    """A C file beside this one as a shared library (built on first use, into the user's own
-    cache folder, keyed by the source's hash), or None without a C compiler."""
-    text = source.read_bytes()
-    digest = hashlib.sha256(text).hexdigest()[:16]
-    cache = _cache_dir()
-    if cache is None:
-        return None
-    lib = cache / f"{source.stem}-{digest}.so"
-    if not _ours(lib):
-        cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-        if cc is None:
-            return None
-        tmp = lib.with_name(f"{lib.name}.{os.getpid()}.tmp")
-        flags = ["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC"]
-        result = subprocess.run([cc, *flags, str(source), "-o", str(tmp)], capture_output=True, text=True)
-        if result.returncode != 0:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
-            return None
-        os.replace(tmp, lib)  # atomic: a second process building at once loses nothing
-    return ctypes.CDLL(str(lib))
 
 
 def _library() -> ctypes.CDLL | None:
