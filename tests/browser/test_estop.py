@@ -130,7 +130,9 @@ def test_estop_is_on_screen_whatever_the_panel_does(browser, app, size):
 
 def _arm(page, app, sim) -> None:
     page.get_by_role("button", name="Arm", exact=True).click()
-    sim.wait_for(lambda s: s.state == "ACTIVE", timeout=15)
+    # ACTIVE comes before the first PWM frame that switches the outputs on: wait for that frame
+    # too, so that what a test reads as "held" is a pulse, not the off state.
+    sim.wait_for(lambda s: s.state == "ACTIVE" and all(s.applied_us), timeout=15)
     wait_until(lambda: app.hardware.safety.stopped is None)
 
 
