@@ -7,6 +7,7 @@ flow both ways unchanged until `fault(mode)`:
 - `stall`: nothing more is relayed either way (a hung board); what the host writes waits, in
   order, and `heal()` lets it through (so a test can see what the host sent meanwhile).
 - `mute`: the host's bytes reach the board, the board's answers are dropped.
+- `deaf`: the board's answers reach the host, the host's bytes are dropped (a broken TX wire).
 - `garble`: the board's answers arrive with every byte flipped (line noise, a wrong baud rate).
 - `drop_arm`: native ARM frames never reach the board.
 - `refuse_config`: native CONFIG frames reach the board one byte short: it refuses them (ACK 1).
@@ -53,6 +54,7 @@ MODES = (
     "kill",
     "stall",
     "mute",
+    "deaf",
     "garble",
     "drop_arm",
     "refuse_config",
@@ -190,7 +192,7 @@ class FaultRelay:
             self.host_bytes.append((now, data))
             mode = self.mode
         if self.protocol != "native":
-            return data
+            return b"" if mode == "deaf" else data
         frames = self._host_dec.feed(data)
         with self._lock:
             self.host_frames.extend((now, f) for f in frames)
@@ -198,6 +200,8 @@ class FaultRelay:
                 self._last_host_seq = frames[-1].seq
             if self._rearm == "host" and any(f.type == native.MsgType.ESTOP for f in frames):
                 self._rearm = "board"
+        if mode == "deaf":
+            return b""
         if mode not in ("drop_arm", "refuse_config"):
             return data
         out = b""

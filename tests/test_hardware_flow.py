@@ -1,8 +1,10 @@
-"""Latest-wins all the way to the wire: a board that stalls 4 s finds at most 3 stale targets.
+"""Latest-wins all the way to the wire: a board that stalls finds at most 3 stale targets.
 
-While the board does not read, the test keeps commanding a new target every tick, as a moving
-leg would. When it resumes, at most `WINDOW` (3) old targets are waiting for it, and the next
-target frame carries the newest command. The native board is observed on the wire (a relay pty
+While the board does not read (0.8 s: past the native board's 250 ms hold, short of the
+bridge's `SILENT_LIMIT_S`, after which it stops the board: tests/test_hardware_stall.py), the
+test keeps commanding a new target every tick, as a moving leg would. When it resumes, at most
+`WINDOW` (3) old targets are waiting for it, and the next target frame carries the newest
+command. The native board is observed on the wire (a relay pty
 records every frame the bridge sends; TELEM says what the board applies); the Maestro and
 SSC-32 boards have no telemetry, so their own record of received targets is read.
 """
@@ -22,7 +24,7 @@ from app.hardware.sender import WINDOW
 from app.kinematics import Leg
 from app.legfile import Hardware
 
-STALL_S = 4.0
+STALL_S = 0.8
 RATE_HZ = 50.0
 TIMEOUT = 15.0
 

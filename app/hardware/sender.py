@@ -11,6 +11,13 @@
   outputs-off frame, and one whose port comes back (the first bytes it gets are outputs off,
   before the handshake). A board with telemetry gets no target after ARM until it has reported
   where its outputs resumed: the slew and the rule start from there.
+- It also stops, armed, a board that has said nothing for `SILENT_LIMIT_S` (its watchdog is
+  about to act; the E-STOP waits first in line for the link to come back) and one that reports
+  its watchdog's failsafe (RELAXED: resuming from there would jump from wherever the failsafe
+  left the servos).
+- A board with telemetry is sent each slew step only once it has confirmed the one before: a
+  link that stalls and heals hands the board queued frames of which it applies the newest, and
+  that newest is then one step from the last it applied, never `WINDOW` steps.
 - `FlowWindow`: at most `WINDOW` frames the board has not confirmed (native: TELEM/ACK
   `acked_seq`; Maestro and SSC-32: the reply each frame asks for), and no new frame while the
   OS still holds more than a few frames' bytes (`out_waiting`, where the serial driver can
@@ -31,7 +38,7 @@ from collections.abc import Callable
 from app.hardware import HardwareError
 from app.hardware.clock import Batch, TickClock
 from app.hardware.drivers import Driver, Outgoing, Reply, make_driver
-from app.hardware.health import Follow
+from app.hardware.health import SILENT_LIMIT_S, Follow
 from app.hardware.link import Handshake, HandshakeResult, LinkLost, Wire
 from app.hardware.native import BoardState, Telemetry, seq_after
 from app.hardware.observer import BoardObserver
@@ -167,6 +174,10 @@ class Sender:
         self._owed = False
         self._config_token: int | None = None
         self._follow = Follow()
+        self._armed_at: float | None = None
+        """When the newest ARM went out: an armed board's silence counts from it at the earliest."""
+        self._stepped = False
+        """A target has gone out since ARM (the board's confirmation of it is then awaited)."""
         self._resume_q: tuple[int, ...] | None = None
         """Where a board with telemetry said its outputs resumed at ARM (None: not confirmed yet)."""
         self._events: list[str] = []
@@ -227,6 +238,7 @@ class Sender:
             return True
         try:
             try:
+                self._check_silence(now)
                 self._urgent(link)
                 self._frame(link, now)
             except LinkLost as exc:
@@ -279,6 +291,7 @@ class Sender:
         self._handshake = Handshake(driver, port=link.port, baud=link.baud, timeout_s=self._handshake_s)
         self._follow.stop()
         self._resume_q = None
+        self._stepped, self._armed_at = False, None
         with self.s.lock:
             self.s.off_token, self.s.off_confirmed = None, False
             self.s.since = time.monotonic()
@@ -473,12 +486,25 @@ class Sender:
             self._resume_q = telem.applied_q
             s.settled_q = None
             self._follow.start(now, telem.applied_q)
+        if telem.state == BoardState.RELAXED:
+            self._stop_itself("had its watchdog tripped and its failsafe act (RELAXED: no frame reached it)")
+            return
         if telem.state != BoardState.ACTIVE:
-            return  # HOLD and RELAXED are the watchdog's (its trips are counted)
+            return  # HOLD keeps the pulses (its trips are counted); the next step resumes from them
         why = self._follow.report(now, s.settled_q, telem.applied_q)
         s.follow_checked, s.follow_worst_q = self._follow.checked, self._follow.worst_q
         if why is not None:
             self._stop_itself(why)
+
+    def _check_silence(self, now: float) -> None:
+        """Armed and no answer for `SILENT_LIMIT_S`: stop the board before its watchdog lets go."""
+        s = self.s
+        with s.lock:
+            if not s.armed or s.arm_pending or self._armed_at is None or s.estop:
+                return
+            heard = max(self._armed_at, s.last_rx if s.last_rx is not None else -math.inf)
+            if now - heard > SILENT_LIMIT_S:
+                self._stop_itself(f"went silent: no answer from the board for {now - heard:.1f} s")
 
     def _stop_itself(self, why: str) -> None:
         """E-STOP the board now and latch it until the user arms again (lock held)."""
@@ -522,6 +548,8 @@ class Sender:
             self._slew.restart()  # the slew restarts from where the outputs resume
             self._follow.stop()
             self._resume_q = None
+            self._stepped = False
+            self._armed_at = time.monotonic()
             self._stage = "encode"
             out = driver.arm()
             with self.s.lock:
@@ -562,12 +590,19 @@ class Sender:
             moving = self.s.armed and not self.s.gated and not self.s.off_pending
             target, last = self.s.target_us, self.s.sent_q
             self.s.missed_run = 0
+        again = None
         if moving and driver.has_telemetry:
             # No target until the board has confirmed ARM and said where its outputs resumed.
             moving, last = self._resume_q is not None, self._resume_q
+            with self.s.lock:
+                sent_q, settled_q = self.s.sent_q, self.s.settled_q
+            limited = math.isfinite(self._slew.step_us)  # unlimited: the newest target, whatever came before
+            if limited and self._stepped and sent_q is not None and settled_q != sent_q:
+                again = sent_q  # the last step is not confirmed yet: send it again, not one beyond
         if moving:
-            q = self._slew.next(cal, target, last)  # type: ignore[arg-type]
+            q = again if again is not None else self._slew.next(cal, target, last)  # type: ignore[arg-type]
             self._write(link, driver.targets(q), sent_q=q)
+            self._stepped = True
         else:
             # Disarmed (or armed and waiting for the rest of the body): keep the link alive and
             # leave the outputs as they are. A board holding a pose (an earlier run's last one)

@@ -130,9 +130,10 @@ def test_estop_is_on_screen_whatever_the_panel_does(browser, app, size):
 
 def _arm(page, app, sim) -> None:
     page.get_by_role("button", name="Arm", exact=True).click()
-    # ACTIVE comes before the first PWM frame that switches the outputs on: wait for that frame
-    # too, so that what a test reads as "held" is a pulse, not the off state.
+    # The board's ARM switches the outputs on at once, before the next PWM frame logs them:
+    # wait for that frame too, so that a test's frame log starts from the pulses held, not off.
     sim.wait_for(lambda s: s.state == "ACTIVE" and all(s.applied_us), timeout=15)
+    sim.wait_for(lambda _: bool(sim.frame_log) and all(sim.frame_log[-1]), timeout=15)
     wait_until(lambda: app.hardware.safety.stopped is None)
 
 
@@ -223,9 +224,14 @@ def test_mirroring_on_while_armed_says_so_then_moves_at_the_slew(browser, app, b
         assert "ch1" in text and "ch3" in text and "ch2" not in text
         sim.wait_for(lambda s: np.allclose(s.applied_us, goal, atol=0.5), timeout=15)
         applied = np.array(list(sim.frame_log)[frames - 1 :])
-        steps = np.abs(np.diff(applied, axis=0)).max()
+        jumps = np.abs(np.diff(applied, axis=0)).max(axis=1)
+        worst = int(np.argmax(jumps))
         # One 20 ms PWM frame moves no channel more than the bridge's slew allows (quarter-µs rounding).
-        assert steps <= app.hardware.bridge.slew_us_per_s * 0.020 + 0.5, steps
+        assert jumps[worst] <= app.hardware.bridge.slew_us_per_s * 0.020 + 0.5, (
+            jumps[worst],
+            applied[max(0, worst - 3) : worst + 4].tolist(),
+            sim.snapshot(),
+        )
         page.get_by_role("button", name="Disarm").click()
         sim.wait_for(lambda s: not any(s.applied_us), timeout=10)
     finally:
