@@ -255,6 +255,15 @@ class LegScene:
 
         self._mark(client.client_id)
 
+    def labels_placed(self, client_id: int) -> tuple[tuple[float, ...], np.ndarray] | None:
+        """A tab's labels as last placed: the leg inputs (rad) they were placed for and where they
+        were put (scene units, in label order); None before the first placement."""
+        with self._lock:
+            tab = self._tab_labels.get(client_id)
+        if tab is None or tab.placed_for is None or tab.placed is None:
+            return None
+        return tab.placed_for, tab.placed.copy()
+
     def relabel(self, pose: Pose) -> None:
         """Place every tab's labels again for `pose` once the leg rests (`LABEL_REST_S`; called with
         the paced panels, not per drag event)."""
@@ -325,6 +334,7 @@ class LegScene:
         depth = np.maximum(depth, 1e-3)
         at = unproject(place(px, [box_size(t) for t in shown.values()]), depth, **lens)
         words = tuple(shown.values())
+        tab.placed_for = tuple(inputs)
         if (
             tab.placed is not None
             and tab.texts == words
@@ -482,6 +492,8 @@ class _TabLabels:
     """The texts of `labels` (a canvas made narrow or wide changes them)."""
     placed: np.ndarray | None = None
     """Where the labels were last put (scene units), so that an unchanged layout is not sent again."""
+    placed_for: tuple[float, ...] | None = None
+    """The leg's inputs (rad) the labels were last placed for."""
 
 
 def _opacity(link: str, keep: frozenset[str]) -> float | None:

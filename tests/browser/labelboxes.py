@@ -43,6 +43,24 @@ _BOXES = """(suffixes) => {
 }"""
 
 
+_POSITIONS = """(suffixes) => {
+  const m = window.__viserMutable, tree = (t => typeof t.getState === 'function' ? t.getState() : t)(
+    window.__viserSceneTree);
+  const out = [];
+  for (const [name, n] of Object.entries(tree)) {
+    if (!n || !n.message || !suffixes.some(s => name.endsWith(s))) continue;
+    const pose = (m.nodePoseData && m.nodePoseData[name]) || {};
+    out.push([name, pose.position || [0, 0, 0]]);
+  }
+  return out;
+}"""
+
+
+def label_positions(page, suffixes: tuple[str, ...] = ("/channel_label", "/joint_label")) -> dict[str, list]:
+    """Each label's position in the page's scene (scene units), by its scene-tree name."""
+    return dict(page.evaluate(_POSITIONS, list(suffixes)))
+
+
 def label_boxes(page, suffixes: tuple[str, ...] = ("/channel_label", "/joint_label")) -> list[dict]:
     """Text and screen box (CSS px: left, top, width, height) of every visible label."""
     return page.evaluate(_BOXES, list(suffixes))

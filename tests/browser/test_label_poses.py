@@ -2,17 +2,17 @@
 and front views.
 
 Poses are set through the controller; the labels' boxes are measured in the page
-(tests/browser/labelboxes.py) once they have stopped moving.
+(tests/browser/labelboxes.py) once the server has placed the labels for the pose (the leg rested
+`LABEL_REST_S`) and the page shows them where the server put them.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from labelboxes import label_boxes, overlapping
+from labelboxes import label_boxes, label_positions, overlapping
 from pages import app_page, leg_app, wait_until
 
 from app.kinematics import Leg
@@ -52,21 +52,20 @@ def page(browser, app) -> Iterator[object]:
         yield page
 
 
-def _settled(page) -> list[dict]:
-    last: list[list[dict]] = [label_boxes(page)]
+def _placed(page, app, client_id: int, q: tuple[float, ...]) -> list[dict]:
+    """The label boxes once the server has placed the labels for pose `q` and the page has them."""
 
-    def still() -> bool:
-        time.sleep(0.25)
-        now = label_boxes(page)
-        same = len(now) == len(last[-1]) and all(
-            abs(a["left"] - b["left"]) < 0.5 and abs(a["top"] - b["top"]) < 0.5
-            for a, b in zip(now, last[-1], strict=True)
-        )
-        last.append(now)
-        return same
+    def shown() -> bool:
+        placed = app.scene.labels_placed(client_id)
+        if placed is None or not np.allclose(placed[0], q, atol=1e-12):
+            return False
+        page_at = label_positions(page)
+        names = sorted(page_at, key=lambda name: int(name.split("/")[2]))  # /labels/{i}/…
+        at = np.array([page_at[name] for name in names], dtype=float)
+        return at.shape == placed[1].shape and bool(np.allclose(at, placed[1], atol=1e-6))
 
-    wait_until(still, timeout=60.0)
-    return last[-1]
+    wait_until(shown, timeout=60.0)
+    return label_boxes(page)
 
 
 def test_labels_apart_in_stretched_and_abducted_poses(page, app):
@@ -82,9 +81,9 @@ def test_labels_apart_in_stretched_and_abducted_poses(page, app):
 
         wait_until(looks_along, timeout=60.0)
         for q in _poses(app.leg, POSES_PER_VIEW, seed=28 + k):  # other poses in each view
-            app.controller.set_inputs(tuple(float(v) for v in q), source="jog")
-            time.sleep(0.3)  # the pose reaches the page, then the labels are placed for it
-            boxes = _settled(page)
+            pose = tuple(float(v) for v in q)
+            app.controller.set_inputs(pose, source="jog")
+            boxes = _placed(page, app, client.client_id, app.controller.pose.inputs)
             assert len(boxes) == 9
             pairs = overlapping(boxes)
             if pairs:
