@@ -706,6 +706,16 @@ class Leg:
         raw = self._pulse_centre + self._pulse_gain * np.asarray(inputs, dtype=float)
         return np.clip(raw, self.pulse_min_us, self.pulse_max_us)
 
+    @property
+    def pulse_centre_us(self) -> Array:
+        """(4,) each channel's pulse at input zero (centre plus trim, µs)."""
+        return self._pulse_centre.copy()
+
+    @property
+    def pulse_gain_us_per_rad(self) -> Array:
+        """(4,) each channel's pulse change per radian of input (signed by its direction)."""
+        return self._pulse_gain.copy()
+
     def inputs_from_pulses_us(self, pulses_us: npt.ArrayLike) -> Array:
         """The input angles (rad) that `pulses_us` maps onto these pulses (inside the clamp)."""
         return (np.asarray(pulses_us, dtype=float) - self._pulse_centre) / self._pulse_gain

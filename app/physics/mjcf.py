@@ -12,8 +12,11 @@ assumes. Every body keeps the body frame's orientation in the neutral pose.
   `LOOP_SOLIMP`; see docs/physics.md).
 - **Servos**: a `position` actuator on each input shaft with the leg file's stiffness,
   `forcerange` ±`torque_nm`, critically damped, with `SHAFT_ARMATURE` as the rotor's inertia.
-- **Torque sensors**: an `actuatorfrc` sensor per servo, in the servos' order, so a rollout
-  records every physics step's servo torques (the saturation share) in C.
+- **Sensors**: what a walk reads every tick, so a rollout records it in C: an `actuatorfrc`
+  sensor per servo (in the servos' order: the saturation share), each foot site's position
+  and the ground's net force on it (`contact`, `reduce="netforce"`, world frame), the position
+  of both sites of every loop cut (the loop gap) and whether the belly or a servo stack
+  touches the ground (`contact`, `data="found"`).
 - **Contact**: only the ground collides with the robot: a sphere of `FOOT_RADIUS` at each foot
   point, the belly box under the body and the servo stacks (their contact is a fall). The
   links' collision boxes are in the model (group 3) but out of contact.
@@ -165,12 +168,33 @@ def mjcf_text(robot: Robot, options: ModelOptions | None = None) -> str:
     actuators = ET.SubElement(root, "actuator")
     for k in range(6):
         _leg(body, equality, actuators, robot, k, opt)
-    # The servos' torques as sensor data: what `mujoco.rollout` records at every physics step.
+    # What a tick's readings need, as sensor data: what `mujoco.rollout` records at every
+    # physics step, so a walk is read from its rollout without stepping back into Python.
     sensors = ET.SubElement(root, "sensor")
     for k in range(6):
         for ch in (1, 2, 3, 4):
             name = name_of(k, f"input_{ch}")
             ET.SubElement(sensors, "actuatorfrc", name=f"{name}_torque", actuator=name)
+    for k in range(6):
+        foot = name_of(k, FOOT_LINK)
+        ET.SubElement(sensors, "framepos", name=f"{foot}_pos", objtype="site", objname=foot)
+        # The ground's force on the foot, summed over its contacts, in the world frame.
+        ET.SubElement(
+            sensors,
+            "contact",
+            name=f"{foot}_force",
+            geom1="ground",
+            geom2=foot,
+            data="force",
+            reduce="netforce",
+        )
+    for connect in equality:
+        for side in ("site1", "site2"):
+            site = connect.get(side, "")
+            ET.SubElement(sensors, "framepos", name=f"{site}_pos", objtype="site", objname=site)
+    # The belly box and each servo stack touching the ground: a fall.
+    for body in (ROOT_LINK, *(name_of(k, ROOT_LINK) for k in range(6))):
+        ET.SubElement(sensors, "contact", name=f"{body}_touch", geom1="ground", body2=body, data="found")
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
 

@@ -36,7 +36,7 @@ import numpy.typing as npt
 from app.hexapod.play import pulses_us
 from app.hexapod.robot import Robot
 
-__all__ = ["QUARTER_US", "ServoBank"]
+__all__ = ["QUARTER_US", "ServoBank", "ServoBanks"]
 
 Array = npt.NDArray[np.float64]
 
@@ -63,6 +63,13 @@ class ServoBank:
         self.robot = robot
         self.deadband_us = np.array([[leg.spec.servo.deadband_us] * 4 for leg in robot.legs])
         self.speed = np.array([[math.radians(leg.spec.servo.top_speed_deg_s)] * 4 for leg in robot.legs])
+        # Each servo's calibration, (6, 4): `Leg.inputs_from_pulses_us` is (pulse − centre) / gain
+        # channel by channel, so one array operation gives every leg's angles to the bit.
+        self._pulse_centre = np.empty((6, 4))
+        self._pulse_gain = np.empty((6, 4))
+        for leg, idx in robot.groups:
+            self._pulse_centre[idx] = leg.pulse_centre_us
+            self._pulse_gain[idx] = leg.pulse_gain_us_per_rad
         slew = np.array([[leg.spec.limits.slew_us_per_s] * 4 for leg in robot.legs])
         self.slew_us_per_s = np.where(slew > 0.0, slew, np.inf)  # 0: unlimited
         q = np.zeros((6, 4)) if inputs is None else np.asarray(inputs, dtype=float)
@@ -79,10 +86,7 @@ class ServoBank:
 
     def angles(self, pulses: Array) -> Array:
         """The shaft angles (6, 4) rad each leg's calibration gives these pulses (µs)."""
-        out = np.empty((6, 4))
-        for leg, idx in self.robot.groups:
-            out[idx] = leg.inputs_from_pulses_us(pulses[idx])
-        return out
+        return (pulses - self._pulse_centre) / self._pulse_gain
 
     def command(self, inputs: npt.ArrayLike) -> Array:
         """Send the walker's inputs (6, 4) rad as the boards would; returns the pulses asked (µs)."""
@@ -166,6 +170,114 @@ class ServoBank:
         if moved.any():
             self.held_us = np.where(moved, self.sent_us, self.held_us)
             self.target = self.angles(self.held_us)
+
+
+class ServoBanks:
+    """Several robots' servo banks told the same commands and stepped together: a leading axis
+    of banks (one per seed), so one numpy loop plans every bank's set points.
+
+    Each bank's rows are what its own `ServoBank.plan` gives, to the bit: the same arithmetic
+    on the same values, a bank that has arrived left as it is while the others still move.
+    `store` writes the banks' state back into the `ServoBank`s they were taken from.
+
+    Example:
+        >>> from app.hexapod.robot import Robot
+        >>> robot = Robot.default()
+        >>> one, two = ServoBank(robot), ServoBank(robot, rest_offset_us=np.full((6, 4), 3.0))
+        >>> banks = ServoBanks([one, two])
+        >>> q = np.full((6, 4), math.radians(2.0))
+        >>> banks.command(q); rows = banks.plan(40, 0.0005)
+        >>> solo = ServoBank(robot, rest_offset_us=np.full((6, 4), 3.0)); _ = solo.command(q)
+        >>> rows.shape, bool(np.array_equal(rows[1], solo.plan(40, 0.0005)))
+        ((2, 40, 24), True)
+    """
+
+    def __init__(self, banks: list[ServoBank]) -> None:
+        self.banks = banks
+        first = banks[0]
+        self.robot = first.robot
+        self._centre, self._gain = first._pulse_centre.reshape(24), first._pulse_gain.reshape(24)
+        self.deadband_us = np.stack([b.deadband_us.reshape(24) for b in banks])
+        self.slew_us_per_s = np.stack([b.slew_us_per_s.reshape(24) for b in banks])
+        self.speed = np.stack([b.speed.reshape(24) for b in banks])
+        self.wanted_us = np.stack([b.wanted_us.reshape(24) for b in banks])
+        self.sent_us = np.stack([b.sent_us.reshape(24) for b in banks])
+        self.held_us = np.stack([b.held_us.reshape(24) for b in banks])
+        self.target = np.stack([b.target.reshape(24) for b in banks])
+        self.setpoint = np.stack([b.setpoint.reshape(24) for b in banks])
+        self.still = np.array([b.still for b in banks])
+        self._dt = math.nan
+        self._slew_step = self._speed_step = np.zeros_like(self.speed)
+
+    def command(self, inputs: npt.ArrayLike) -> None:
+        """Send the same walker inputs (6, 4) rad to every bank (`ServoBank.command`)."""
+        wanted = _quarter(pulses_us(self.robot, inputs)).reshape(24)
+        self.wanted_us = np.broadcast_to(wanted, self.sent_us.shape).copy()
+        moved = np.abs(self.sent_us - self.held_us) > self.deadband_us
+        if moved.any():
+            self.held_us = np.where(moved, self.sent_us, self.held_us)
+            self.target = self._angles(self.held_us)
+        self.still[:] = False
+
+    def _angles(self, pulses: Array) -> Array:
+        return (pulses - self._centre) / self._gain
+
+    def plan(self, steps: int, dt: float) -> Array:
+        """The set points (banks, steps, 24) rad of the next `steps` physics steps of dt each."""
+        n = len(self.banks)
+        out = np.empty((n, steps, 24))
+        i = 0
+        active = ~self.still
+        if active.any() and steps > 0:
+            if dt != self._dt:
+                self._dt, self._slew_step, self._speed_step = dt, self.slew_us_per_s * dt, self.speed * dt
+            slew, low_slew = self._slew_step, -self._slew_step
+            speed, low_speed = self._speed_step, -self._speed_step
+            band, wanted = self.deadband_us, self.wanted_us
+            sent, held, target = self.sent_us.copy(), self.held_us.copy(), self.target
+            setpoint = self.setpoint
+            d = np.empty((n, 24))
+            moved = np.empty((n, 24), dtype=bool)
+            moving = (sent != wanted).any(axis=1)
+            hold = ~active[:, None]
+            while i < steps:
+                if moving.any():
+                    # A bank whose pulse has arrived moves by zero here: its values stay as they are.
+                    np.subtract(wanted, sent, out=d)
+                    np.minimum(np.maximum(d, low_slew, out=d), slew, out=d)
+                    np.add(sent, d, out=sent)
+                    np.greater(np.abs(np.subtract(sent, held, out=d), out=d), band, out=moved)
+                    if moved.any():
+                        np.copyto(held, sent, where=moved)
+                        target = self._angles(held)
+                    moving = (sent != wanted).any(axis=1)
+                row = out[:, i]
+                np.subtract(target, setpoint, out=d)
+                np.minimum(np.maximum(d, low_speed, out=d), speed, out=d)
+                np.add(setpoint, d, out=row)
+                # A bank that had arrived keeps its set point as it was (not even −0 turned +0).
+                np.copyto(row, setpoint, where=hold)
+                setpoint = row
+                i += 1
+                active &= moving | ~(setpoint == target).all(axis=1)
+                if not active.any():
+                    break
+                hold = ~active[:, None]
+            self.sent_us, self.held_us, self.target = sent, held, target
+            self.setpoint = setpoint.copy()
+            self.still = ~active
+        out[:, i:] = self.setpoint[:, None, :]
+        return out
+
+    def store(self) -> None:
+        """Write every bank's pulses, set points and stillness back into its `ServoBank`."""
+        for k, b in enumerate(self.banks):
+            b.wanted_us = self.wanted_us[k].reshape(6, 4).copy()
+            b.sent_us = self.sent_us[k].reshape(6, 4).copy()
+            b.held_us = self.held_us[k].reshape(6, 4).copy()
+            b.target = self.target[k].reshape(6, 4).copy()
+            b.setpoint = self.setpoint[k].reshape(6, 4).copy()
+            b.still = bool(self.still[k])
 
 
 def _clip(x: Array, limit: Array) -> Array:

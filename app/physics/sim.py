@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -27,11 +28,11 @@ from app.hexapod.bodyik import solve_pose
 from app.hexapod.frames import BodyPose
 from app.hexapod.robot import Robot
 from app.kinematics.joints import JOINT_NAMES
-from app.model.urdf import ROOT_LINK
+from app.model.urdf import FOOT_LINK, ROOT_LINK
 from app.physics.mjcf import FOOT_RADIUS, ModelOptions, mjcf_text, name_of
 from app.physics.servo import ServoBank
 
-__all__ = ["ASSEMBLE_S", "STEPPINGS", "SimulationDiverged", "Simulator"]
+__all__ = ["ASSEMBLE_S", "STEPPINGS", "Readings", "SimulationDiverged", "Simulator", "Ticks", "body_pose_of"]
 
 Array = npt.NDArray[np.float64]
 
@@ -56,6 +57,48 @@ SATURATED = 0.999
 """A servo whose force is at this share of its limit counts as saturated."""
 
 
+@dataclasses.dataclass(frozen=True)
+class Ticks:
+    """What a run of walker ticks left at the end of each tick: the raw state and sensor data.
+
+    Row i is the simulated time, `qpos` and `sensordata` after tick i's last physics step (the
+    sensor data, like `MjData`'s positions and contacts after `mj_step`, are those that step
+    computed at its start), and how many of the tick's steps had a servo at its torque limit.
+    """
+
+    time: Array
+    """(T,) simulated seconds since release."""
+    qpos: Array
+    """(T, nq)"""
+    sensors: Array
+    """(T, nsensordata)"""
+    saturated: npt.NDArray[np.int64]
+    """(T,) physics steps of the tick after which any servo gave its full torque."""
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+
+@dataclasses.dataclass(frozen=True)
+class Readings:
+    """`Ticks` read as the figures need them (T ticks, SI, world frame)."""
+
+    inputs: Array
+    """(T, 6, 4) the simulated input-shaft angles (rad)."""
+    feet: Array
+    """(T, 6, 3) the foot points (the ground at z = -FOOT_RADIUS)."""
+    forces: Array
+    """(T, 6, 3) the ground's force on each foot (N)."""
+    torques: Array
+    """(T, 6, 4) each servo's torque (N·m)."""
+    saturated: npt.NDArray[np.bool_]
+    """(T, 6, 4) servos at their torque limit."""
+    gap: Array
+    """(T,) the widest loop cut (m)."""
+    belly: npt.NDArray[np.bool_]
+    """(T,) the body or a servo stack touches the ground."""
+
+
 class SimulationDiverged(RuntimeError):
     """The simulated state turned non-finite (a one-line message with the time)."""
 
@@ -63,6 +106,15 @@ class SimulationDiverged(RuntimeError):
 _WARNINGS: list[str] = []
 """MuJoCo's latest warning texts: its default handler prints them on stderr, which would break
 the one-line errors; `drive` turns an unstable step into `SimulationDiverged` instead."""
+
+
+def body_pose_of(qpos: npt.ArrayLike) -> BodyPose:
+    """The body's pose in a state's `qpos` (z above the plane of the standing foot points)."""
+    x0, y0, z0, w, x, y, z = np.asarray(qpos[:7], dtype=float).tolist()  # type: ignore[index]
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return BodyPose(x0, y0, z0 - FOOT_RADIUS, roll, pitch, yaw)
 
 
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
@@ -118,18 +170,7 @@ class Simulator:
         self._site_a = np.array([m.eq_obj1id[i] for i in range(m.neq)])
         self._site_b = np.array([m.eq_obj2id[i] for i in range(m.neq)])
         self._feet = np.array([_id(m, obj.mjOBJ_SITE, name_of(k, "foot")) for k in range(6)])
-        self._foot_geoms = np.array([_id(m, obj.mjOBJ_GEOM, name_of(k, "foot")) for k in range(6)])
-        self._ground = _id(m, obj.mjOBJ_GEOM, "ground")
-        self._foot_leg = np.full(m.ngeom, -1)
-        """Each geom's leg when it is that leg's foot, else -1."""
-        self._foot_leg[self._foot_geoms] = np.arange(6)
-        self._wrench = np.zeros(6)
         self._body = _id(m, obj.mjOBJ_BODY, ROOT_LINK)
-        # The belly box and the six servo stacks: their touching the ground is a fall.
-        base = {self._body} | {_id(m, obj.mjOBJ_BODY, name_of(k, ROOT_LINK)) for k in range(6)}
-        self._belly_geoms = np.array([g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in base])
-        self._is_belly = np.zeros(m.ngeom, dtype=bool)
-        self._is_belly[self._belly_geoms] = True
         self.limit = np.abs(m.actuator_forcerange[:, 1]).reshape(6, 4).copy()
         self._saturation_force = SATURATED * self.limit.reshape(24)
         # The rollout's buffers: the full state, the warm start, the sensor data of a tick.
@@ -138,7 +179,29 @@ class Simulator:
         self._warmstart = np.empty((1, m.nv))
         self._sensors = np.empty((1, 0, m.nsensordata))
         self._rollout_steps = 0
-        self._torque_sensors = np.array([int(m.sensor_adr[i]) for i in range(m.nsensor)])
+        sensor = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
+        xyz = np.arange(3)
+
+        def at(names: list[str]) -> npt.NDArray[np.intp]:
+            """The sensor data addresses (len(names), 3) of three-valued sensors."""
+            return np.array([sensor[n] for n in names])[:, None] + xyz
+
+        self._torque_sensors = np.array(
+            [sensor[f"{name_of(k, f'input_{c}')}_torque"] for k in range(6) for c in (1, 2, 3, 4)]
+        )
+        self._foot_pos = at([f"{name_of(k, FOOT_LINK)}_pos" for k in range(6)])
+        self._foot_force = at([f"{name_of(k, FOOT_LINK)}_force" for k in range(6)])
+        site = [m.site(i).name for i in range(m.nsite)]
+        self._gap_a = at([f"{site[i]}_pos" for i in self._site_a])
+        self._gap_b = at([f"{site[i]}_pos" for i in self._site_b])
+        self._touch = np.array(
+            [sensor[f"{b}_touch"] for b in (ROOT_LINK, *(name_of(k, ROOT_LINK) for k in range(6)))]
+        )
+        self._nq, self._nv = m.nq, m.nv
+        # The chunk rollout's buffers (`step_ticks`), sized on first use.
+        self._chunk_ctrl = np.empty((1, 0, m.nu))
+        self._chunk_state = np.empty((1, 0, self._state.shape[1]))
+        self._chunk_sensors = np.empty((1, 0, m.nsensordata))
         self.steps = 0
         """Physics steps since release."""
         self.saturated_steps = 0
@@ -174,6 +237,8 @@ class Simulator:
             m.opt.gravity[:] = gravity
         d.time = 0.0
         self.max_gap = self.loop_gap()
+        self.assembly_gap = self.max_gap
+        """The loop gap (m) when the robot is released."""
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -202,6 +267,109 @@ class Simulator:
         self.steps += steps
         self._check_finite()
         self.max_gap = max(self.max_gap, self.loop_gap())
+
+    def step_ticks(self, ctrl: npt.ArrayLike) -> Ticks:
+        """Step several ticks' set points (ticks, steps, 24) in one `mujoco.rollout` call.
+
+        The same physics steps as one `drive` per tick, to the bit; what each tick's readings
+        need comes back from the rollout's own record (its states and sensor data at each
+        tick's last step), nothing read from `MjData` between ticks. MuJoCo's rollout stops at
+        the first warning: then, or when a state turned non-finite, the ticks are stepped
+        again one by one from where they started, as `drive` steps them (raising where it
+        raises).
+
+        Raises:
+            SimulationDiverged: the state turned non-finite.
+        """
+        m, d = self.model, self.data
+        rows = np.asarray(ctrl, dtype=float)
+        ticks, per = rows.shape[:2]
+        total = ticks * per
+        if self._chunk_ctrl.shape[1] != total:
+            self._chunk_ctrl = np.empty((1, total, m.nu))
+            self._chunk_state = np.empty((1, total, self._state.shape[1]))
+            self._chunk_sensors = np.empty((1, total, m.nsensordata))
+        self._chunk_ctrl[0] = rows.reshape(total, m.nu)
+        mujoco.mj_getState(m, d, self._state[0], _FULL)
+        self._warmstart[0] = d.qacc_warmstart
+        warned = d.warning.number.copy(), d.warning.lastinfo.copy()
+        t0 = d.time
+        self._roller.rollout(
+            [m],
+            [d],
+            self._state,
+            self._chunk_ctrl,
+            control_spec=_CTRL,
+            skip_checks=True,
+            nstep=total,
+            initial_warmstart=self._warmstart,
+            state=self._chunk_state,
+            sensordata=self._chunk_sensors,
+            chunk_size=1,
+        )
+        ends = np.arange(per - 1, total, per)
+        state = self._chunk_state[0, ends]
+        nq, nv = self._nq, self._nv
+        taken = round((d.time - t0) / m.opt.timestep)
+        if (
+            taken < total
+            or (d.warning.number != warned[0]).any()
+            or not np.isfinite(state[:, 1 : 1 + nq + nv]).all()
+        ):
+            mujoco.mj_setState(m, d, self._state[0], _FULL)
+            d.qacc_warmstart[:] = self._warmstart[0]
+            d.warning.number[:], d.warning.lastinfo[:] = warned
+            return self._ticks_one_by_one(rows)
+        torque = self._chunk_sensors[0][:, self._torque_sensors]
+        saturated = (np.abs(torque) >= self._saturation_force).any(axis=1).reshape(ticks, per).sum(axis=1)
+        out = Ticks(
+            state[:, 0].copy(), state[:, 1 : 1 + nq].copy(), self._chunk_sensors[0, ends].copy(), saturated
+        )
+        self.steps += total
+        self.saturated_steps += int(saturated.sum())
+        self.max_gap = max(self.max_gap, float(self.read(out).gap.max()))
+        return out
+
+    def _ticks_one_by_one(self, rows: Array) -> Ticks:
+        """`step_ticks` tick by tick, each as `drive` steps it."""
+        parts = []
+        for tick in rows:
+            before = self.saturated_steps
+            self._step_rollout(tick)
+            self.steps += len(tick)
+            self._check_finite()
+            self.max_gap = max(self.max_gap, self.loop_gap())
+            parts.append(self.now(self.saturated_steps - before))
+        return Ticks(
+            *(np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Ticks))
+        )
+
+    def now(self, saturated: int = 0) -> Ticks:
+        """The state now as one row of `Ticks` (`saturated`: the tick's saturated steps)."""
+        d = self.data
+        return Ticks(
+            np.array([d.time]),
+            d.qpos[None].copy(),
+            d.sensordata[None].copy(),
+            np.array([saturated], dtype=np.int64),
+        )
+
+    def read(self, ticks: Ticks) -> Readings:
+        """The readings of `ticks`, every tick at once."""
+        sensors = ticks.sensors
+        feet = sensors[:, self._foot_pos]
+        feet[..., 2] -= FOOT_RADIUS
+        torques = sensors[:, self._torque_sensors].reshape(-1, 6, 4)
+        gap = np.max(np.linalg.norm(sensors[:, self._gap_a] - sensors[:, self._gap_b], axis=-1), axis=-1)
+        return Readings(
+            inputs=ticks.qpos[:, self._input_adr],
+            feet=feet,
+            forces=sensors[:, self._foot_force],
+            torques=torques,
+            saturated=np.abs(torques) >= self._saturation_force.reshape(6, 4),
+            gap=gap,
+            belly=(sensors[:, self._touch] > 0.0).any(axis=1),
+        )
 
     def _step_loop(self, steps: int) -> None:
         """Step from Python: the servo model advanced and `mj_step` called once per physics step."""
@@ -279,12 +447,7 @@ class Simulator:
 
     def body_pose(self) -> BodyPose:
         """The simulated body's pose (z above the plane of the standing foot points)."""
-        q = self.data.qpos
-        w, x, y, z = (float(v) for v in q[3:7])
-        roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        return BodyPose(float(q[0]), float(q[1]), float(q[2]) - FOOT_RADIUS, roll, pitch, yaw)
+        return body_pose_of(self.data.qpos)
 
     def inputs(self) -> Array:
         """(6, 4) the simulated input-shaft angles (rad)."""
@@ -314,33 +477,10 @@ class Simulator:
         return np.abs(self.data.actuator_force.reshape(6, 4)) >= self._saturation_force.reshape(6, 4)
 
     def foot_forces(self) -> Array:
-        """(6, 3) the ground's force on each foot (N, world frame)."""
-        m, d = self.model, self.data
-        out = np.zeros((6, 3))
-        if d.ncon == 0:
-            return out
-        # The contacts between the ground and a foot, found over the arrays (not contact by
-        # contact), then summed in the contacts' order.
-        geom = d.contact.geom
-        g1, g2 = geom[:, 0], geom[:, 1]
-        ground1 = g1 == self._ground
-        other = np.where(ground1, g2, g1)
-        leg = self._foot_leg[other]
-        hits = np.flatnonzero((ground1 | (g2 == self._ground)) & (leg >= 0))
-        if hits.size == 0:
-            return out
-        frame = d.contact.frame
-        wrench = self._wrench
-        for i, k, up in zip(hits.tolist(), leg[hits].tolist(), ground1[hits].tolist(), strict=True):
-            mujoco.mj_contactForce(m, d, i, wrench)
-            # The contact frame's rows are its axes; its normal points from geom1 to geom2.
-            force = frame[i].reshape(3, 3).T @ wrench[:3]
-            out[k] += force if up else -force
-        return out
+        """(6, 3) the ground's force on each foot (N, world frame): its `contact` sensor, the
+        net force of the foot's contacts with the ground."""
+        return self.data.sensordata[self._foot_force].copy()
 
     def belly_down(self) -> bool:
         """True while the body or a servo stack touches the ground."""
-        geoms = self.data.contact.geom
-        ground = (geoms == self._ground).any(axis=1)
-        belly = self._is_belly[geoms].any(axis=1)
-        return bool((ground & belly).any())
+        return bool((self.data.sensordata[self._touch] > 0.0).any())

@@ -40,7 +40,8 @@ from app.hexapod.polygon import support_and_margin
 from app.hexapod.robot import Robot
 from app.hexapod.walker import Tick, Velocity, Walker
 from app.physics.mjcf import ModelOptions
-from app.physics.sim import Simulator
+from app.physics.servo import ServoBanks
+from app.physics.sim import STEPPINGS, SimulationDiverged, Simulator, Ticks, body_pose_of
 
 __all__ = [
     "CONVERGED",
@@ -62,6 +63,7 @@ __all__ = [
     "over_seeds",
     "plan_walk",
     "simulate",
+    "walk_seeds",
 ]
 
 Array = npt.NDArray[np.float64]
@@ -84,6 +86,10 @@ TURNING = math.radians(0.5)
 """A commanded turn smaller than this (rad) is no turn."""
 LOADED_N = 0.01
 """A foot carrying more than this (N) is part of the support polygon."""
+CHUNK_TICKS = 10
+"""Walker ticks one `mujoco.rollout` call steps: few enough that a fall inside a chunk wastes
+little stepping after it (the run still ends at the fall's tick), enough that the calls and
+the reading between them cost little."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -343,80 +349,182 @@ def simulate(
             robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, dt_s=opt.timestep_s
         )
     planning = time.perf_counter() - planning
-    sim = Simulator(robot, opt, seed=seed, stepping=stepping)
-    dt = 1.0 / TICK_RATE_HZ
-    start = plan.start
-    direction = plan.direction
-    samples: list[Sample] = []
-    fell_t: float | None = None
-    reason = ""
-    wall = time.perf_counter()
-    for tick in plan.ticks:
-        sim.drive(tick.solution.inputs, dt)
-        sat = sim.saturated()
-        pose = sim.body_pose()
-        feet = sim.feet()
-        forces = sim.foot_forces()
-        samples.append(
-            Sample(
-                t=tick.t,
-                commanded=tick.pose,
-                pose=pose,
-                inputs=tick.solution.inputs.copy(),
-                sim_inputs=sim.inputs(),
-                feet=feet,
-                commanded_feet=tick.solution.feet_world.copy(),
-                contact=tick.contact.copy(),
-                forces=forces,
-                saturated=sat,
-                torques=np.asarray(sim.servo_torques(), dtype=float).reshape(6, 4),
-                static_margin=float(tick.stability.margin),
-                dynamic_margin=dynamic_margin(feet, forces),
-            )
-        )
-        if fell_t is None:
-            reason = _fall(sim, pose)
-            if reason:
-                fell_t = tick.t
-                if stop_on_fall:
-                    break
-    wall = time.perf_counter() - wall + planning  # the walk's time; building the model is not
-    if not samples:
+    if stepping == "loop":
+        return _walk_loop(robot, gait, plan, opt, seed=seed, stop_on_fall=stop_on_fall, planning=planning)
+    if stepping not in STEPPINGS:
+        raise ValueError(f"stepping must be one of {', '.join(STEPPINGS)}, got {stepping!r}")
+    return walk_seeds(robot, gait, plan, opt, (seed,), stop_on_fall=stop_on_fall, planning=planning)[0]
+
+
+def walk_seeds(
+    robot: Robot,
+    gait: Gait,
+    plan: WalkPlan,
+    options: ModelOptions,
+    seeds: tuple[int, ...],
+    *,
+    stop_on_fall: bool = True,
+    planning: float = 0.0,
+) -> list[Run]:
+    """One walk plan walked on each of `seeds` together, each seed's run what `simulate` gives.
+
+    The seeds' servo set points come from one numpy loop (`ServoBanks`); each seed's physics
+    steps `CHUNK_TICKS` ticks per `mujoco.rollout` call (`Simulator.step_ticks`), its ticks
+    read from the rollout's record. Each run's `wall_s` is its share of the walk's time plus
+    `planning`.
+
+    Raises:
+        SimulationDiverged: the first seed (in order) whose state turned non-finite.
+    """
+    sims = [Simulator(robot, options, seed=s) for s in seeds]
+    if not plan.ticks:
         raise ValueError(f"{gait.name}: the walker stopped before its first tick ({plan.fault})")
-    last = samples[-1]
-    heights = np.array([s.pose.z for s in samples])
-    end = last.commanded
-    commanded = float(np.hypot(end.x - start.x, end.y - start.y))
-    # The commanded travel plus the body's mean lead over the last whole cycle: the body sways
-    # within every cycle (sideways by up to 2 mm), so its position at the last tick alone moves
-    # the ratio by a few per cent with the phase the walk ends at.
-    lead = [(s.pose.x - s.commanded.x, s.pose.y - s.commanded.y) for s in samples]
-    moved = np.array([end.x - start.x, end.y - start.y]) + cycle_mean(lead, gait.period_s)
-    left = np.array([-direction[1], direction[0]])
-    return Run(
-        gait=gait.name,
-        dt_s=opt.timestep_s,
-        samples=tuple(samples),
-        commanded_travel_m=commanded,
-        travel_m=float(moved @ direction),
-        lateral_m=float(moved @ left),
-        commanded_yaw=_turn([start.yaw, *(s.commanded.yaw for s in samples)]),
-        yaw=_turn([0.0, *(s.pose.yaw for s in samples)]),
-        body_height_mean_m=float(heights.mean()),
-        body_height_min_m=float(heights.min()),
-        max_roll=max(abs(s.pose.roll) for s in samples),
-        max_pitch=max(abs(s.pose.pitch) for s in samples),
-        saturated_fraction=sim.saturated_steps / sim.steps if sim.steps else 0.0,
-        stance_slip_m=stance_slip(samples),
-        loop_gap_m=sim.max_gap,
-        fell=fell_t is not None,
-        fell_t_s=fell_t,
-        fell_reason=reason,
-        min_static_margin_m=min(s.static_margin for s in samples),
-        min_dynamic_margin_m=min(s.dynamic_margin for s in samples),
-        sim_s=sim.time,
-        wall_s=wall,
-    )
+    wall = time.perf_counter()
+    h = sims[0].model.opt.timestep
+    per = max(1, round(1.0 / TICK_RATE_HZ / h))
+    banks = ServoBanks([sim.servos for sim in sims])
+    walks = [_Walk(plan, sim, stop_on_fall) for sim in sims]
+    failed: list[SimulationDiverged | None] = [None] * len(sims)
+    going = list(range(len(sims)))
+    ticks = plan.ticks
+    for first in range(0, len(ticks), CHUNK_TICKS):
+        chunk = ticks[first : first + CHUNK_TICKS]
+        ctrl = np.empty((len(sims), len(chunk), per, 24))
+        for i, tick in enumerate(chunk):
+            banks.command(tick.solution.inputs)
+            ctrl[:, i] = banks.plan(per, h)
+        for k in list(going):
+            try:
+                stepped = sims[k].step_ticks(ctrl[k])
+            except SimulationDiverged as exc:
+                failed[k] = exc
+                going.remove(k)
+                continue
+            if walks[k].add(stepped, first):
+                going.remove(k)
+        if not going:
+            break
+    banks.store()
+    wall = (time.perf_counter() - wall) / len(sims) + planning
+    for exc in failed:
+        if exc is not None:
+            raise exc
+    return [w.run(gait, options, wall) for w in walks]
+
+
+def _walk_loop(
+    robot: Robot,
+    gait: Gait,
+    plan: WalkPlan,
+    opt: ModelOptions,
+    *,
+    seed: int,
+    stop_on_fall: bool,
+    planning: float,
+) -> Run:
+    """`simulate` tick by tick, one `mj_step` call per physics step (`stepping="loop"`): the reference."""
+    sim = Simulator(robot, opt, seed=seed, stepping="loop")
+    if not plan.ticks:
+        raise ValueError(f"{gait.name}: the walker stopped before its first tick ({plan.fault})")
+    dt = 1.0 / TICK_RATE_HZ
+    walk = _Walk(plan, sim, stop_on_fall)
+    wall = time.perf_counter()
+    for i, tick in enumerate(plan.ticks):
+        before = sim.saturated_steps
+        sim.drive(tick.solution.inputs, dt)
+        if walk.add(sim.now(sim.saturated_steps - before), i):
+            break
+    return walk.run(gait, opt, time.perf_counter() - wall + planning)
+
+
+class _Walk:
+    """One run's ticks as they are stepped (a chunk of them, or one), and its figures."""
+
+    def __init__(self, plan: WalkPlan, sim: Simulator, stop_on_fall: bool) -> None:
+        self.plan, self.sim, self.stop_on_fall = plan, sim, stop_on_fall
+        self.per = max(1, round(1.0 / TICK_RATE_HZ / sim.model.opt.timestep))
+        self.samples: list[Sample] = []
+        self.steps = self.saturated = 0
+        self.gap = sim.assembly_gap
+        self.time = 0.0
+        self.fell_t: float | None = None
+        self.reason = ""
+
+    def add(self, ticks: Ticks, first: int) -> bool:
+        """Take the stepped `ticks` (the plan's from index `first`); True when the run ends
+        there (a fall, with `stop_on_fall`): the ticks after it do not count."""
+        r = self.sim.read(ticks)
+        for i in range(len(ticks)):
+            tick = self.plan.ticks[first + i]
+            pose = body_pose_of(ticks.qpos[i])
+            feet, forces = r.feet[i], r.forces[i]
+            self.samples.append(
+                Sample(
+                    t=tick.t,
+                    commanded=tick.pose,
+                    pose=pose,
+                    inputs=tick.solution.inputs.copy(),
+                    sim_inputs=r.inputs[i],
+                    feet=feet,
+                    commanded_feet=tick.solution.feet_world.copy(),
+                    contact=tick.contact.copy(),
+                    forces=forces,
+                    saturated=r.saturated[i],
+                    torques=r.torques[i],
+                    static_margin=float(tick.stability.margin),
+                    dynamic_margin=dynamic_margin(feet, forces),
+                )
+            )
+            self.steps += self.per
+            self.saturated += int(ticks.saturated[i])
+            self.gap = max(self.gap, float(r.gap[i]))
+            self.time = float(ticks.time[i])
+            if self.fell_t is None:
+                self.reason = _fall(bool(r.belly[i]), pose)
+                if self.reason:
+                    self.fell_t = tick.t
+                    if self.stop_on_fall:
+                        return True
+        return False
+
+    def run(self, gait: Gait, opt: ModelOptions, wall: float) -> Run:
+        """The run's figures."""
+        samples = self.samples
+        start, direction = self.plan.start, self.plan.direction
+        last = samples[-1]
+        heights = np.array([s.pose.z for s in samples])
+        end = last.commanded
+        commanded = float(np.hypot(end.x - start.x, end.y - start.y))
+        # The commanded travel plus the body's mean lead over the last whole cycle: the body sways
+        # within every cycle (sideways by up to 2 mm), so its position at the last tick alone moves
+        # the ratio by a few per cent with the phase the walk ends at.
+        lead = [(s.pose.x - s.commanded.x, s.pose.y - s.commanded.y) for s in samples]
+        moved = np.array([end.x - start.x, end.y - start.y]) + cycle_mean(lead, gait.period_s)
+        left = np.array([-direction[1], direction[0]])
+        return Run(
+            gait=gait.name,
+            dt_s=opt.timestep_s,
+            samples=tuple(samples),
+            commanded_travel_m=commanded,
+            travel_m=float(moved @ direction),
+            lateral_m=float(moved @ left),
+            commanded_yaw=_turn([start.yaw, *(s.commanded.yaw for s in samples)]),
+            yaw=_turn([0.0, *(s.pose.yaw for s in samples)]),
+            body_height_mean_m=float(heights.mean()),
+            body_height_min_m=float(heights.min()),
+            max_roll=max(abs(s.pose.roll) for s in samples),
+            max_pitch=max(abs(s.pose.pitch) for s in samples),
+            saturated_fraction=self.saturated / self.steps if self.steps else 0.0,
+            stance_slip_m=stance_slip(samples),
+            loop_gap_m=self.gap,
+            fell=self.fell_t is not None,
+            fell_t_s=self.fell_t,
+            fell_reason=self.reason,
+            min_static_margin_m=min(s.static_margin for s in samples),
+            min_dynamic_margin_m=min(s.dynamic_margin for s in samples),
+            sim_s=self.time,
+            wall_s=wall,
+        )
 
 
 def figures(
@@ -523,18 +631,19 @@ def over_seeds(
     first: Run | None = None,
     plan: WalkPlan | None = None,
 ) -> Seeds:
-    """`simulate` on each seed (`first`: the run of `seeds[0]`, already done), one walk plan for all."""
+    """`simulate` on each seed (`first`: the run of `seeds[0]`, already done), one walk plan for all,
+    the seeds walked together (`walk_seeds`)."""
     dt_s = (options or ModelOptions()).timestep_s
     if plan is None and len(seeds) > (first is not None):
         plan = plan_walk(
             robot, gait, velocity=velocity, policy=policy, offset=offset, cycles=cycles, dt_s=dt_s
         )
-    runs = [
-        first
-        if first is not None and i == 0
-        else simulate(robot, gait, cycles=cycles, options=options, seed=seed, plan=plan)
-        for i, seed in enumerate(seeds)
-    ]
+    opt = options or ModelOptions()
+    check_size(gait, cycles, dt_s=dt_s)
+    runs: list[Run] = [first] if first is not None and seeds else []
+    rest = tuple(seeds[len(runs) :])
+    if rest and plan is not None:
+        runs += walk_seeds(robot, gait, plan, opt, rest)
     return Seeds(tuple(seeds), tuple(runs))
 
 
@@ -581,8 +690,8 @@ def stance_slip(samples: list[Sample]) -> float:
     return worst
 
 
-def _fall(sim: Simulator, pose: BodyPose) -> str:
-    if sim.belly_down():
+def _fall(belly: bool, pose: BodyPose) -> str:
+    if belly:
         return "belly on the ground"
     if abs(pose.roll) > FALL_TILT or abs(pose.pitch) > FALL_TILT:
         roll, pitch = math.degrees(pose.roll), math.degrees(pose.pitch)
