@@ -49,7 +49,7 @@ from app.hexapod.robot import Robot
 from app.kinematics import Leg
 from app.physics.mjcf import ModelOptions
 from app.physics.sim import Simulator
-from app.physics.walk import TICK_RATE_HZ, WalkPlan, plan_walk, simulate
+from app.physics.walk import TICK_RATE_HZ, Run, WalkPlan, over_seeds, plan_walk, simulate
 
 TARGET = 0.8
 """A point's rate over bare MuJoCo stepping of the same model (issue 26)."""
@@ -60,11 +60,11 @@ REALTIME_TARGET = 3.0
 """Simulated seconds per CPU second the Physics switch needs with room to spare."""
 
 
-def _point_cpu(robot: Robot, cycles: float, options: ModelOptions, **kw: object) -> tuple[float, float]:
-    """(simulated s, CPU s) of one `simulate`, the model's compile excluded (timed on its own)."""
+def _point_cpu(robot: Robot, cycles: float, options: ModelOptions, **kw: object) -> tuple[float, float, Run]:
+    """(simulated s, CPU s, the run) of one `simulate` (the model's compile is taken off later)."""
     c0 = time.process_time()
     run = simulate(robot, GAITS["tripod"], cycles=cycles, options=options, **kw)  # type: ignore[arg-type]
-    return run.sim_s, time.process_time() - c0
+    return run.sim_s, time.process_time() - c0, run
 
 
 def _tick_ctrl(sim: Simulator, inputs: np.ndarray, steps: int) -> np.ndarray:
@@ -137,19 +137,18 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     # machine shared with other work changes pace within a run, and the ratio is then still
     # that of neighbours.
     bares = [bare()]
-    sim_s, cpu = _point_cpu(robot, cycles, options)
+    sim_s, cpu, _ = _point_cpu(robot, cycles, options)
     bares.append(bare())
     point_rate = sim_s / (cpu - build_cpu)
     share = point_rate / (bare_s / float(np.mean(bares[-2:])))
-    sim_s, cpu = _point_cpu(robot, cycles, options, plan=plan)
+    sim_s, cpu, _ = _point_cpu(robot, cycles, options, plan=plan)
     bares.append(bare())
     planned_share = (sim_s / (cpu - build_cpu)) / (bare_s / float(np.mean(bares[-2:])))
     # A physics point: the walk planned once, then walked on each of its seeds at dt
     # (`over_seeds`), against bare MuJoCo on the same steps.
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
-    for s in range(SEEDS):
-        _point_cpu(robot, cycles, options, plan=shared, seed=s)
+    over_seeds(robot, tripod, tuple(range(SEEDS)), cycles=cycles, options=options, plan=shared)
     seeds_cpu = time.process_time() - c0 - SEEDS * build_cpu
     bares.append(bare())
     seeds_share = SEEDS * float(np.mean(bares[-2:])) / seeds_cpu
@@ -158,15 +157,14 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     halves = [bare_half()]
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
-    _point_cpu(robot, cycles, options, plan=shared)
+    first = _point_cpu(robot, cycles, options, plan=shared)[2]
     _point_cpu(robot, cycles, half, plan=shared)
-    for s in range(1, SEEDS):
-        _point_cpu(robot, cycles, options, plan=shared, seed=s)
+    over_seeds(robot, tripod, tuple(range(SEEDS)), cycles=cycles, options=options, first=first, plan=shared)
     sim_cpu = time.process_time() - c0 - (SEEDS + 1) * build_cpu
     halves.append(bare_half())
     bares.append(bare())
     sim_share = (SEEDS * float(np.mean(bares[-2:])) + float(np.mean(halves))) / sim_cpu
-    sim_s, cpu = _point_cpu(robot, cycles, options, stepping="loop")
+    sim_s, cpu, _ = _point_cpu(robot, cycles, options, stepping="loop")
     loop_rate = sim_s / (cpu - build_cpu)
     bare_rate = bare_s / float(np.mean(bares))
     return [

@@ -59,6 +59,7 @@ __all__ = [
     "WalkPlan",
     "check_size",
     "cycle_mean",
+    "dynamic_margins",
     "figures",
     "over_seeds",
     "plan_walk",
@@ -454,6 +455,7 @@ class _Walk:
         """Take the stepped `ticks` (the plan's from index `first`); True when the run ends
         there (a fall, with `stop_on_fall`): the ticks after it do not count."""
         r = self.sim.read(ticks)
+        margins = dynamic_margins(r.feet, r.forces).tolist()
         for i in range(len(ticks)):
             tick = self.plan.ticks[first + i]
             pose = body_pose_of(ticks.qpos[i])
@@ -472,7 +474,7 @@ class _Walk:
                     saturated=r.saturated[i],
                     torques=r.torques[i],
                     static_margin=float(tick.stability.margin),
-                    dynamic_margin=dynamic_margin(feet, forces),
+                    dynamic_margin=margins[i],
                 )
             )
             self.steps += self.per
@@ -673,6 +675,56 @@ def dynamic_margin(feet: Array, forces: Array) -> float:
         t = float(np.clip((cop - a) @ ab / (ab @ ab), 0.0, 1.0)) if ab @ ab > 0 else 0.0
         return -float(np.linalg.norm(cop - (a + t * ab)))
     return margin
+
+
+_PAIRS = np.array([(i, j) for i in range(6) for j in range(6) if i != j])
+"""Every ordered pair of feet: the candidate edges (start, end) of a support polygon."""
+GENERIC_M2 = 1e-12
+"""Three loaded feet whose cross product is smaller than this (m²) are (nearly) on one line:
+that tick's margin is left to `dynamic_margin`, whose hull decides such cases."""
+
+
+def dynamic_margins(feet: Array, forces: Array) -> Array:
+    """`dynamic_margin` of many ticks at once: feet and forces (T, 6, 3), margins (T,) m.
+
+    A tick with three or more loaded feet, no two of them at one point and no three (nearly)
+    on one line, has the support polygon whose edges are the pairs of loaded feet with every
+    other loaded foot strictly to their left; its margin is the smallest signed distance to
+    them, in the same arithmetic as `dynamic_margin` (the same values to the bit). Any other
+    tick is handed to `dynamic_margin`.
+
+    Example:
+        >>> feet = np.array([[0.1, 0, 0], [-0.1, 0.1, 0], [-0.1, -0.1, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]])
+        >>> f = np.zeros((6, 3)); f[:3, 2] = 1.0
+        >>> dynamic_margins(feet[None], f[None]).tolist() == [dynamic_margin(feet, f)]
+        True
+    """
+    fz = forces[..., 2]
+    loaded = fz > LOADED_N
+    # The centre of pressure summed in the feet's order, unloaded feet adding an exact zero.
+    weighted = np.where(loaded[..., None], feet[..., :2] * fz[..., None], 0.0)
+    total = np.where(loaded, fz, 0.0).sum(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cop = weighted.sum(axis=-2) / total[..., None]
+    xy = feet[..., :2]
+    a, b = xy[:, _PAIRS[:, 0]], xy[:, _PAIRS[:, 1]]  # (T, 30, 2)
+    edge = b - a
+    rel = xy[:, None, :, :] - a[:, :, None, :]  # (T, 30, 6, 2): every foot from each start
+    cross = edge[..., None, 0] * rel[..., 1] - edge[..., None, 1] * rel[..., 0]  # (T, 30, 6)
+    pair_loaded = loaded[:, _PAIRS[:, 0]] & loaded[:, _PAIRS[:, 1]]
+    others = loaded[:, None, :] & (np.arange(6) != _PAIRS[:, 0, None]) & (np.arange(6) != _PAIRS[:, 1, None])
+    generic = (loaded.sum(axis=-1) >= 3) & ~(
+        pair_loaded[..., None] & others & (np.abs(cross) <= GENERIC_M2)
+    ).any(axis=(1, 2))
+    is_edge = pair_loaded & ~(others & (cross <= 0.0)).any(axis=-1)
+    length = np.hypot(edge[..., 0], edge[..., 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nx, ny = -edge[..., 1] / length, edge[..., 0] / length
+    signed = (cop[:, None, 0] - a[..., 0]) * nx + (cop[:, None, 1] - a[..., 1]) * ny
+    out = np.where(is_edge, signed, np.inf).min(axis=-1)
+    for t in np.flatnonzero(~generic):
+        out[t] = dynamic_margin(feet[t], forces[t])
+    return out
 
 
 def stance_slip(samples: list[Sample]) -> float:
