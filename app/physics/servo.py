@@ -238,31 +238,47 @@ class ServoBanks:
             setpoint = self.setpoint
             d = np.empty((n, 24))
             moved = np.empty((n, 24), dtype=bool)
-            moving = (sent != wanted).any(axis=1)
+            moving = (sent != wanted).any(axis=1).tolist()
+            any_moving, all_moving = any(moving), all(moving)
+            all_active = bool(active.all())
             hold = ~active[:, None]
+            # Python bools between the steps: each numpy reduction costs more than the
+            # arithmetic on these few values.
             while i < steps:
-                if moving.any():
+                if any_moving:
                     # A bank whose pulse has arrived moves by zero here: its values stay as they are.
                     np.subtract(wanted, sent, out=d)
-                    np.minimum(np.maximum(d, low_slew, out=d), slew, out=d)
+                    np.maximum(d, low_slew, out=d)
+                    np.minimum(d, slew, out=d)
                     np.add(sent, d, out=sent)
-                    np.greater(np.abs(np.subtract(sent, held, out=d), out=d), band, out=moved)
+                    np.subtract(sent, held, out=d)
+                    np.abs(d, out=d)
+                    np.greater(d, band, out=moved)
                     if moved.any():
                         np.copyto(held, sent, where=moved)
                         target = self._angles(held)
-                    moving = (sent != wanted).any(axis=1)
+                    np.not_equal(sent, wanted, out=moved)
+                    moving = moved.any(axis=1).tolist()
+                    any_moving, all_moving = any(moving), all(moving)
                 row = out[:, i]
                 np.subtract(target, setpoint, out=d)
-                np.minimum(np.maximum(d, low_speed, out=d), speed, out=d)
+                np.maximum(d, low_speed, out=d)
+                np.minimum(d, speed, out=d)
                 np.add(setpoint, d, out=row)
-                # A bank that had arrived keeps its set point as it was (not even −0 turned +0).
-                np.copyto(row, setpoint, where=hold)
+                if not all_active:
+                    # A bank that had arrived keeps its set point as it was (not even −0 turned +0).
+                    np.copyto(row, setpoint, where=hold)
                 setpoint = row
                 i += 1
-                active &= moving | ~(setpoint == target).all(axis=1)
-                if not active.any():
-                    break
-                hold = ~active[:, None]
+                if not all_moving:
+                    arrived = (setpoint == target).all(axis=1)
+                    arrived &= ~np.array(moving)
+                    if arrived.any():
+                        active &= ~arrived
+                        if not active.any():
+                            break
+                        all_active = False
+                        hold = ~active[:, None]
             self.sent_us, self.held_us, self.target = sent, held, target
             self.setpoint = setpoint.copy()
             self.still = ~active
