@@ -31,7 +31,7 @@ def test_saturated_fraction_is_the_share_of_physics_steps(monkeypatch):
     counted = {"steps": 0, "saturated": 0}
 
     class Counted(walk_module.Simulator):
-        def drive(self, inputs, dt):
+        def _count(self) -> None:
             if not counted["steps"]:  # from the first tick on (not the assembly)
                 limit = SATURATED * self.limit.reshape(24)
 
@@ -42,7 +42,14 @@ def test_saturated_fraction_is_the_share_of_physics_steps(monkeypatch):
                     counted["saturated"] += bool((np.abs(data.actuator_force) >= limit).any())
 
                 mujoco.set_mjcb_control(control)
+
+        def drive(self, inputs, dt):
+            self._count()
             super().drive(inputs, dt)
+
+        def step_ticks(self, ctrl):  # a walk steps its ticks in chunks
+            self._count()
+            return super().step_ticks(ctrl)
 
     monkeypatch.setattr(walk_module, "Simulator", Counted)
     try:

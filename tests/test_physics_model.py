@@ -7,6 +7,7 @@ import math
 import xml.etree.ElementTree as ET
 
 import msgspec
+import mujoco
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -17,8 +18,8 @@ from app.hexapod.robotfile import load_robot
 from app.kinematics import Leg
 from app.legfile import RANGES, LegFileError, parse_leg
 from app.model.meshes import Drawing, link_origins
-from app.model.urdf import collision_boxes, urdf_text
-from app.physics.mjcf import FOOT_RADIUS, mjcf_text
+from app.model.urdf import ROOT_LINK, collision_boxes, urdf_text
+from app.physics.mjcf import FOOT_RADIUS, ModelOptions, mjcf_text, name_of
 from app.physics.servo import ServoBank
 from app.physics.sim import SimulationDiverged, Simulator
 from app.study.keys import Base, Scaling, build
@@ -160,3 +161,40 @@ def test_mujoco_holds_the_mass_models_inertia_tensors(robot):
         mount = robot.mount_rotation[k]
         expected = mount @ link.inertia @ mount.T
         np.testing.assert_allclose(tensor, expected, rtol=0, atol=1e-6 * link.inertia.max())
+
+
+def _contact_by_contact(sim: Simulator) -> tuple[np.ndarray, bool]:
+    """The ground's force on each foot and the belly's touch, read from `MjData`'s contacts one
+    by one (`mj_contactForce`, each contact frame turned into the world)."""
+    m, d = sim.model, sim.data
+    ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name_of(k, "foot")) for k in range(6)]
+    base = {
+        mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)
+        for b in [ROOT_LINK] + [name_of(k, ROOT_LINK) for k in range(6)]
+    }
+    out, belly, wrench = np.zeros((6, 3)), False, np.zeros(6)
+    for i in range(d.ncon):
+        g1, g2 = (int(g) for g in d.contact.geom[i])
+        if ground not in (g1, g2):
+            continue
+        other = g2 if g1 == ground else g1
+        belly |= int(m.geom_bodyid[other]) in base
+        if other in feet:
+            mujoco.mj_contactForce(m, d, i, wrench)
+            force = d.contact.frame[i].reshape(3, 3).T @ wrench[:3]  # from geom1 onto geom2
+            out[feet.index(other)] += force if g1 == ground else -force
+    return out, belly
+
+
+def test_the_foot_and_belly_sensors_read_what_the_contacts_say(robot, standing):
+    # Standing on six feet, and lying on its belly with its legs folded up by weak servos.
+    forces, belly = _contact_by_contact(standing)
+    assert np.allclose(standing.foot_forces(), forces, rtol=1e-12, atol=1e-15) and not belly
+    assert not standing.belly_down()
+    weak = Simulator(robot, ModelOptions(torque_scale=0.02))
+    for _ in range(20):
+        weak.drive(weak.standing_inputs, 0.02)
+    forces, belly = _contact_by_contact(weak)
+    assert belly and weak.belly_down()
+    assert np.allclose(weak.foot_forces(), forces, rtol=1e-12, atol=1e-15)

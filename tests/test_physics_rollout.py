@@ -17,8 +17,18 @@ from app.hexapod.gait import GAITS
 from app.hexapod.robot import Robot
 from app.hexapod.settings import apply_settings
 from app.physics.mjcf import ModelOptions
+from app.physics.servo import ServoBank, ServoBanks
 from app.physics.sim import Simulator
-from app.physics.walk import Run, figures, run_dict, simulate
+from app.physics.walk import (
+    CHUNK_TICKS,
+    TICK_RATE_HZ,
+    Run,
+    figures,
+    over_seeds,
+    plan_walk,
+    run_dict,
+    simulate,
+)
 from app.study.file import parse_study
 from app.study.keys import Base
 from app.study.measure import run_point
@@ -127,3 +137,88 @@ def test_after_a_warning_the_steps_the_rollout_left_are_stepped_as_the_loop_step
     assert fast.data.time == slow.data.time
     assert np.array_equal(fast.data.qpos, slow.data.qpos) and np.array_equal(fast.data.qvel, slow.data.qvel)
     assert fast.saturated_steps == saturated
+
+
+def test_seeds_walked_together_are_each_seed_walked_alone(robot):
+    # One plan, three seeds stepped together in chunks of ticks, against each seed's own
+    # Python loop; and a walk whose seeds fall at different ticks, not at a chunk's end.
+    plan = plan_walk(robot, GAITS["tripod"], cycles=1.0)
+    together = over_seeds(robot, GAITS["tripod"], (3, 4, 5), cycles=1.0, plan=plan)
+    for seed, run in zip((3, 4, 5), together.runs, strict=True):
+        _same_walk(run, simulate(robot, GAITS["tripod"], cycles=1.0, seed=seed, plan=plan, stepping="loop"))
+    assert together.runs[0].travel_m != together.runs[1].travel_m
+    weak = ModelOptions(torque_scale=0.15)
+    falls = over_seeds(robot, GAITS["tripod"], (0, 1, 2), cycles=1.5, options=weak)
+    assert all(r.fell for r in falls.runs)
+    for seed, run in zip((0, 1, 2), falls.runs, strict=True):
+        alone = simulate(robot, GAITS["tripod"], cycles=1.5, options=weak, seed=seed, stepping="loop")
+        _same_walk(run, alone)
+        assert run.fell_t_s == alone.fell_t_s and round(run.fell_t_s * TICK_RATE_HZ) % CHUNK_TICKS != 0
+
+
+def test_a_fall_not_stopped_on_is_walked_to_the_end(robot):
+    weak = ModelOptions(torque_scale=0.1)
+    fast = simulate(robot, GAITS["tripod"], cycles=1.0, options=weak, stop_on_fall=False)
+    slow = simulate(robot, GAITS["tripod"], cycles=1.0, options=weak, stop_on_fall=False, stepping="loop")
+    _same_walk(fast, slow)
+    assert fast.fell and fast.samples[-1].t > fast.fell_t_s
+
+
+def test_servo_banks_plan_each_bank_as_it_plans_alone(robot):
+    plan = plan_walk(robot, GAITS["wave"], cycles=0.5)
+    rng = np.random.default_rng(7)
+    offsets = [None, rng.uniform(-10.0, 10.0, (6, 4)), rng.uniform(-10.0, 10.0, (6, 4))]
+    start = plan.ticks[0].solution.inputs
+    alone = [ServoBank(robot, start, rest_offset_us=o) for o in offsets]
+    banks = ServoBanks([ServoBank(robot, start, rest_offset_us=o) for o in offsets])
+    for i, tick in enumerate(plan.ticks):
+        steps = 40 if i % 3 else 7  # also ticks that end before their set points arrive
+        banks.command(tick.solution.inputs)
+        rows = banks.plan(steps, 0.0005)
+        for k, bank in enumerate(alone):
+            bank.command(tick.solution.inputs)
+            assert np.array_equal(rows[k], bank.plan(steps, 0.0005)), (i, k)
+    banks.store()
+    for mine, bank in zip(banks.banks, alone, strict=True):
+        for name in ("wanted_us", "sent_us", "held_us", "target", "setpoint", "still"):
+            assert np.array_equal(getattr(mine, name), getattr(bank, name)), name
+
+
+def test_ticks_stepped_in_one_rollout_are_the_ticks_driven_one_by_one(robot):
+    chunked, driven = Simulator(robot, seed=2), Simulator(robot, seed=2)
+    plan = plan_walk(robot, GAITS["tripod"], cycles=0.5)
+    ctrl = []
+    for tick in plan.ticks[:6]:
+        chunked.servos.command(tick.solution.inputs)
+        ctrl.append(chunked.servos.plan(40, chunked.model.opt.timestep))
+    ticks = chunked.step_ticks(np.stack(ctrl))
+    rows = []
+    for tick in plan.ticks[:6]:
+        before = driven.saturated_steps
+        driven.drive(tick.solution.inputs, 0.02)
+        rows.append(driven.now(driven.saturated_steps - before))
+    for name in ("time", "qpos", "sensors", "saturated"):
+        assert np.array_equal(getattr(ticks, name), np.concatenate([getattr(r, name) for r in rows])), name
+    assert (chunked.steps, chunked.saturated_steps, chunked.max_gap) == (
+        driven.steps,
+        driven.saturated_steps,
+        driven.max_gap,
+    )
+    assert np.array_equal(chunked.data.qpos, driven.data.qpos)
+    assert np.array_equal(chunked.data.qacc_warmstart, driven.data.qacc_warmstart)
+
+
+def test_a_warning_inside_a_chunk_steps_its_ticks_one_by_one(robot):
+    # A NaN control in the third tick: the chunk's rollout stops there, and the chunk is
+    # stepped again tick by tick from where it began, as the loop steps it.
+    fast, slow = Simulator(robot), Simulator(robot)
+    ctrl = np.tile(fast.data.ctrl, (4, 20, 1))
+    ctrl[2, 5, 3] = np.nan
+    ticks = fast.step_ticks(ctrl)
+    for tick in ctrl:
+        for row in tick:
+            slow.data.ctrl[:] = row
+            mujoco.mj_step(slow.model, slow.data)
+    assert fast.data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].lastinfo == 3  # the NaN's actuator
+    assert len(ticks) == 4 and ticks.time[-1] == slow.data.time == fast.data.time
+    assert np.array_equal(fast.data.qpos, slow.data.qpos) and np.array_equal(ticks.qpos[-1], slow.data.qpos)

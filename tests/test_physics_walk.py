@@ -21,7 +21,7 @@ from app.kinematics import Leg
 from app.physics.export import SIM_COLUMNS, sim_csv
 from app.physics.mjcf import ModelOptions
 from app.physics.sweep import bisect, with_body_mass
-from app.physics.walk import Figures, dynamic_margin, figures, simulate
+from app.physics.walk import Figures, dynamic_margin, dynamic_margins, figures, simulate
 
 TRIPOD = GAITS["tripod"]
 
@@ -146,3 +146,20 @@ def test_bench_section_measures_the_point_beside_bare_stepping_and_the_loop():
         assert math.isfinite(value) and value > 0, key
     assert figures_["physics_point_over_loop"].value == pytest.approx(point.value / loop.value)
     assert figures_["physics_bare_standing_realtime_factor"].value > 0
+
+
+def test_dynamic_margins_of_many_ticks_are_each_ticks_margin():
+    # Random feet and loads, with ticks where feet share a point, stand on one line or
+    # fewer than three carry load: every margin is `dynamic_margin`'s, to the bit.
+    rng = np.random.default_rng(11)
+    n = 3000
+    feet = rng.uniform(-0.15, 0.15, (n, 6, 3))
+    forces = rng.uniform(-0.5, 2.0, (n, 6, 3))
+    feet[::7, 1] = feet[::7, 0]
+    feet[::11, 2, :2] = 0.5 * (feet[::11, 0, :2] + feet[::11, 1, :2])
+    forces[::5, :4, 2] = 0.0
+    forces[::13, :, 2] = 0.0
+    margins = dynamic_margins(feet, forces)
+    each = np.array([dynamic_margin(feet[t], forces[t]) for t in range(n)])
+    assert np.array_equal(margins, each)
+    assert np.isinf(margins).any() and (margins > 0).any() and (margins < 0).any()

@@ -313,7 +313,7 @@ class Simulator:
         taken = round((d.time - t0) / m.opt.timestep)
         if (
             taken < total
-            or (d.warning.number != warned[0]).any()
+            or d.warning.number.any()  # the rollout clears the counts when it starts
             or not np.isfinite(state[:, 1 : 1 + nq + nv]).all()
         ):
             mujoco.mj_setState(m, d, self._state[0], _FULL)
