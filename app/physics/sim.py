@@ -4,7 +4,10 @@
 the robot in its standing pose with every joint at the value the kinematics gives, lets the
 loops settle with gravity off and the body held (a model started with open loops snaps shut
 and throws itself), then releases it. `drive(inputs, dt)` sends one walker tick to the servos
-(`ServoBank`) and steps the physics for dt seconds.
+(`ServoBank`) and steps the physics for dt seconds (the Physics view's tick); `step_ticks`
+steps several ticks' set points in one `mujoco.rollout` call and hands back what each tick
+left (`Ticks`: time, `qpos`, sensor data), which `read` turns into the figures' readings
+(a walk: `app.physics.walk`).
 
 Example:
     >>> from app.hexapod.robot import Robot
@@ -327,7 +330,7 @@ class Simulator:
         )
         self.steps += total
         self.saturated_steps += int(saturated.sum())
-        self.max_gap = max(self.max_gap, float(self.read(out).gap.max()))
+        self.max_gap = max(self.max_gap, float(self.gaps(out.sensors).max()))
         return out
 
     def _ticks_one_by_one(self, rows: Array) -> Ticks:
@@ -360,16 +363,19 @@ class Simulator:
         feet = sensors[:, self._foot_pos]
         feet[..., 2] -= FOOT_RADIUS
         torques = sensors[:, self._torque_sensors].reshape(-1, 6, 4)
-        gap = np.max(np.linalg.norm(sensors[:, self._gap_a] - sensors[:, self._gap_b], axis=-1), axis=-1)
         return Readings(
             inputs=ticks.qpos[:, self._input_adr],
             feet=feet,
             forces=sensors[:, self._foot_force],
             torques=torques,
             saturated=np.abs(torques) >= self._saturation_force.reshape(6, 4),
-            gap=gap,
+            gap=self.gaps(sensors),
             belly=(sensors[:, self._touch] > 0.0).any(axis=1),
         )
+
+    def gaps(self, sensors: Array) -> Array:
+        """(T,) the widest loop cut (m) in each row of sensor data (T, nsensordata)."""
+        return np.max(np.linalg.norm(sensors[:, self._gap_a] - sensors[:, self._gap_b], axis=-1), axis=-1)
 
     def _step_loop(self, steps: int) -> None:
         """Step from Python: the servo model advanced and `mj_step` called once per physics step."""

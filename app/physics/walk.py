@@ -2,7 +2,10 @@
 
 `simulate` walks a gait from standing for a few cycles: every tick the walker's inputs go to the
 servos as the boards' pulses would (`app.physics.servo`), and the physics steps until the next
-tick. The figures compare the simulated body with the commanded one:
+tick. The walk is planned first (`plan_walk`: nothing the walker does depends on the simulated
+state); `walk_seeds` then walks one plan on several seeds together, `CHUNK_TICKS` ticks per
+`mujoco.rollout` call, and reads every tick from the rollout's record (`Simulator.step_ticks`).
+The figures compare the simulated body with the commanded one:
 
 - travel along the commanded direction, against the commanded travel (`travel_ratio`), and
   across it (`lateral_m`): the commanded travel plus the body's mean lead over the last whole
