@@ -198,3 +198,20 @@ def test_the_foot_and_belly_sensors_read_what_the_contacts_say(robot, standing):
     forces, belly = _contact_by_contact(weak)
     assert belly and weak.belly_down()
     assert np.allclose(weak.foot_forces(), forces, rtol=1e-12, atol=1e-15)
+
+
+def test_only_the_feet_belly_and_servo_stacks_can_touch_the_ground(robot, standing):
+    # What `belly_down` counts on: the ground's contacts the feet do not account for are the
+    # belly box's or a servo stack's.
+    m = standing.model
+    ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    touching = {
+        g
+        for g in range(m.ngeom)
+        if g != ground
+        and (m.geom_contype[g] & m.geom_conaffinity[ground] or m.geom_conaffinity[g] & m.geom_contype[ground])
+    }
+    feet = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name_of(k, "foot")) for k in range(6)}
+    bodies = [ROOT_LINK] + [name_of(k, ROOT_LINK) for k in range(6)]
+    base = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies}
+    assert feet < touching and touching - feet == {g for g in range(m.ngeom) if m.geom_bodyid[g] in base}

@@ -15,8 +15,8 @@ assumes. Every body keeps the body frame's orientation in the neutral pose.
 - **Sensors**: what a walk reads every tick, so a rollout records it in C: an `actuatorfrc`
   sensor per servo (in the servos' order: the saturation share), each foot site's position
   and the ground's net force on it (`contact`, `reduce="netforce"`, world frame), the position
-  of both sites of every loop cut (the loop gap) and whether the belly or a servo stack
-  touches the ground (`contact`, `data="found"`).
+  of both sites of every loop cut (the loop gap) and the count of the ground's contacts: the
+  ones the feet do not account for are the belly's or a servo stack's (a fall).
 - **Contact**: only the ground collides with the robot: a sphere of `FOOT_RADIUS` at each foot
   point, the belly box under the body and the servo stacks (their contact is a fall). The
   links' collision boxes are in the model (group 3) but out of contact.
@@ -50,6 +50,7 @@ __all__ = [
     "FOOT_RADIUS",
     "FRICTION",
     "FRICTION_RANGE",
+    "GROUND_TOUCH",
     "LOOP_SOLIMP",
     "LOOP_SOLREF",
     "MIN_BODY_MASS_KG",
@@ -92,6 +93,8 @@ MIN_BODY_MASS_KG = 1e-6
 """The lightest body the model holds (1 mg): a lighter one (0 g, legs only) is simulated at this."""
 BELLY = "belly"
 """The body's contact box: touching the ground with it is a fall."""
+GROUND_TOUCH = "ground_touch"
+"""The sensor counting every contact of the ground."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,23 +181,23 @@ def mjcf_text(robot: Robot, options: ModelOptions | None = None) -> str:
     for k in range(6):
         foot = name_of(k, FOOT_LINK)
         ET.SubElement(sensors, "framepos", name=f"{foot}_pos", objtype="site", objname=foot)
-        # The ground's force on the foot, summed over its contacts, in the world frame.
+        # How many contacts the foot has with the ground, and their net force on it (world frame).
         ET.SubElement(
             sensors,
             "contact",
             name=f"{foot}_force",
             geom1="ground",
             geom2=foot,
-            data="force",
+            data="found force",
             reduce="netforce",
         )
     for connect in equality:
         for side in ("site1", "site2"):
             site = connect.get(side, "")
             ET.SubElement(sensors, "framepos", name=f"{site}_pos", objtype="site", objname=site)
-    # The belly box and each servo stack touching the ground: a fall.
-    for body in (ROOT_LINK, *(name_of(k, ROOT_LINK) for k in range(6))):
-        ET.SubElement(sensors, "contact", name=f"{body}_touch", geom1="ground", body2=body, data="found")
+    # Every contact of the ground: besides the feet only the belly box and the servo stacks
+    # collide with it, so contacts the feet do not account for are a fall.
+    ET.SubElement(sensors, "contact", name=GROUND_TOUCH, geom1="ground", data="found")
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
 

@@ -32,7 +32,7 @@ from app.hexapod.frames import BodyPose
 from app.hexapod.robot import Robot
 from app.kinematics.joints import JOINT_NAMES
 from app.model.urdf import FOOT_LINK, ROOT_LINK
-from app.physics.mjcf import FOOT_RADIUS, ModelOptions, mjcf_text, name_of
+from app.physics.mjcf import FOOT_RADIUS, GROUND_TOUCH, ModelOptions, mjcf_text, name_of
 from app.physics.servo import ServoBank
 
 __all__ = ["ASSEMBLE_S", "STEPPINGS", "Readings", "SimulationDiverged", "Simulator", "Ticks", "body_pose_of"]
@@ -193,13 +193,13 @@ class Simulator:
             [sensor[f"{name_of(k, f'input_{c}')}_torque"] for k in range(6) for c in (1, 2, 3, 4)]
         )
         self._foot_pos = at([f"{name_of(k, FOOT_LINK)}_pos" for k in range(6)])
-        self._foot_force = at([f"{name_of(k, FOOT_LINK)}_force" for k in range(6)])
+        # Each foot's contact sensor: its contacts' count, then their net force.
+        self._foot_found = np.array([sensor[f"{name_of(k, FOOT_LINK)}_force"] for k in range(6)])
+        self._foot_force = self._foot_found[:, None] + 1 + xyz
+        self._ground_found = sensor[GROUND_TOUCH]
         site = [m.site(i).name for i in range(m.nsite)]
         self._gap_a = at([f"{site[i]}_pos" for i in self._site_a])
         self._gap_b = at([f"{site[i]}_pos" for i in self._site_b])
-        self._touch = np.array(
-            [sensor[f"{b}_touch"] for b in (ROOT_LINK, *(name_of(k, ROOT_LINK) for k in range(6)))]
-        )
         self._nq, self._nv = m.nq, m.nv
         # The chunk rollout's buffers (`step_ticks`), sized on first use.
         self._chunk_ctrl = np.empty((1, 0, m.nu))
@@ -370,7 +370,7 @@ class Simulator:
             torques=torques,
             saturated=np.abs(torques) >= self._saturation_force.reshape(6, 4),
             gap=self.gaps(sensors),
-            belly=(sensors[:, self._touch] > 0.0).any(axis=1),
+            belly=sensors[:, self._ground_found] > sensors[:, self._foot_found].sum(axis=1),
         )
 
     def gaps(self, sensors: Array) -> Array:
@@ -489,4 +489,5 @@ class Simulator:
 
     def belly_down(self) -> bool:
         """True while the body or a servo stack touches the ground."""
-        return bool((self.data.sensordata[self._touch] > 0.0).any())
+        sensors = self.data.sensordata
+        return bool(sensors[self._ground_found] > sensors[self._foot_found].sum())
