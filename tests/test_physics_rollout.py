@@ -21,6 +21,7 @@ from app.physics.servo import ServoBank, ServoBanks
 from app.physics.sim import Simulator
 from app.physics.walk import (
     CHUNK_TICKS,
+    MAX_CHUNK_TICKS,
     TICK_RATE_HZ,
     Run,
     figures,
@@ -139,6 +140,12 @@ def test_after_a_warning_the_steps_the_rollout_left_are_stepped_as_the_loop_step
     assert fast.saturated_steps == saturated
 
 
+_CHUNK_ENDS = {CHUNK_TICKS * (2 ** (i + 1) - 1) for i in range(3)} | {
+    7 * CHUNK_TICKS + i * MAX_CHUNK_TICKS for i in range(1, 20)
+}
+"""The ticks (counted from 1) that end a chunk: 10, 30, 70, then every 40."""
+
+
 def test_seeds_walked_together_are_each_seed_walked_alone(robot):
     # One plan, three seeds stepped together in chunks of ticks, against each seed's own
     # Python loop; and a walk whose seeds fall at different ticks, not at a chunk's end.
@@ -153,7 +160,7 @@ def test_seeds_walked_together_are_each_seed_walked_alone(robot):
     for seed, run in zip((0, 1, 2), falls.runs, strict=True):
         alone = simulate(robot, GAITS["tripod"], cycles=1.5, options=weak, seed=seed, stepping="loop")
         _same_walk(run, alone)
-        assert run.fell_t_s == alone.fell_t_s and round(run.fell_t_s * TICK_RATE_HZ) % CHUNK_TICKS != 0
+        assert run.fell_t_s == alone.fell_t_s and round(run.fell_t_s * TICK_RATE_HZ) not in _CHUNK_ENDS
 
 
 def test_a_fall_not_stopped_on_is_walked_to_the_end(robot):

@@ -288,11 +288,14 @@ class Simulator:
         rows = np.asarray(ctrl, dtype=float)
         ticks, per = rows.shape[:2]
         total = ticks * per
-        if self._chunk_ctrl.shape[1] != total:
+        if self._chunk_ctrl.shape[1] < total:  # grown to the longest chunk; shorter ones use its start
             self._chunk_ctrl = np.empty((1, total, m.nu))
             self._chunk_state = np.empty((1, total, self._state.shape[1]))
             self._chunk_sensors = np.empty((1, total, m.nsensordata))
-        self._chunk_ctrl[0] = rows.reshape(total, m.nu)
+        # The first `total` steps of C-contiguous buffers: contiguous views the rollout fills.
+        ctrl_rows = self._chunk_ctrl[:, :total]
+        states, sensors = self._chunk_state[:, :total], self._chunk_sensors[:, :total]
+        ctrl_rows[0] = rows.reshape(total, m.nu)
         mujoco.mj_getState(m, d, self._state[0], _FULL)
         self._warmstart[0] = d.qacc_warmstart
         warned = d.warning.number.copy(), d.warning.lastinfo.copy()
@@ -301,17 +304,17 @@ class Simulator:
             [m],
             [d],
             self._state,
-            self._chunk_ctrl,
+            ctrl_rows,
             control_spec=_CTRL,
             skip_checks=True,
             nstep=total,
             initial_warmstart=self._warmstart,
-            state=self._chunk_state,
-            sensordata=self._chunk_sensors,
+            state=states,
+            sensordata=sensors,
             chunk_size=1,
         )
         ends = np.arange(per - 1, total, per)
-        state = self._chunk_state[0, ends]
+        state = states[0, ends]
         nq, nv = self._nq, self._nv
         taken = round((d.time - t0) / m.opt.timestep)
         if (
@@ -323,11 +326,9 @@ class Simulator:
             d.qacc_warmstart[:] = self._warmstart[0]
             d.warning.number[:], d.warning.lastinfo[:] = warned
             return self._ticks_one_by_one(rows)
-        torque = self._chunk_sensors[0][:, self._torque_sensors]
+        torque = sensors[0][:, self._torque_sensors]
         saturated = (np.abs(torque) >= self._saturation_force).any(axis=1).reshape(ticks, per).sum(axis=1)
-        out = Ticks(
-            state[:, 0].copy(), state[:, 1 : 1 + nq].copy(), self._chunk_sensors[0, ends].copy(), saturated
-        )
+        out = Ticks(state[:, 0].copy(), state[:, 1 : 1 + nq].copy(), sensors[0, ends].copy(), saturated)
         self.steps += total
         self.saturated_steps += int(saturated.sum())
         self.max_gap = max(self.max_gap, float(self.gaps(out.sensors).max()))

@@ -3,7 +3,7 @@
 `simulate` walks a gait from standing for a few cycles: every tick the walker's inputs go to the
 servos as the boards' pulses would (`app.physics.servo`), and the physics steps until the next
 tick. The walk is planned first (`plan_walk`: nothing the walker does depends on the simulated
-state); `walk_seeds` then walks one plan on several seeds together, `CHUNK_TICKS` ticks per
+state); `walk_seeds` then walks one plan on several seeds together, a chunk of ticks per
 `mujoco.rollout` call, and reads every tick from the rollout's record (`Simulator.step_ticks`).
 The figures compare the simulated body with the commanded one:
 
@@ -91,9 +91,12 @@ TURNING = math.radians(0.5)
 LOADED_N = 0.01
 """A foot carrying more than this (N) is part of the support polygon."""
 CHUNK_TICKS = 10
-"""Walker ticks one `mujoco.rollout` call steps: few enough that a fall inside a chunk wastes
-little stepping after it (the run still ends at the fall's tick), enough that the calls and
-the reading between them cost little."""
+"""Walker ticks the first `mujoco.rollout` call of a walk steps; each next chunk is twice as
+long, up to `MAX_CHUNK_TICKS`. A fall inside a chunk still ends the run at the fall's tick,
+and the chunk's steps after it are wasted: short chunks early, where most falls are, long
+ones later, where the calls and the reading between them cost less per tick."""
+MAX_CHUNK_TICKS = 40
+"""The longest chunk (0.8 s of walk at 50 Hz)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -373,7 +376,8 @@ def walk_seeds(
     """One walk plan walked on each of `seeds` together, each seed's run what `simulate` gives.
 
     The seeds' servo set points come from one numpy loop (`ServoBanks`); each seed's physics
-    steps `CHUNK_TICKS` ticks per `mujoco.rollout` call (`Simulator.step_ticks`), its ticks
+    steps a chunk of ticks per `mujoco.rollout` call (`Simulator.step_ticks`: `CHUNK_TICKS`,
+    doubling up to `MAX_CHUNK_TICKS`), its ticks
     read from the rollout's record. Each run's `wall_s` is its share of the walk's time plus
     `planning`.
 
@@ -391,8 +395,9 @@ def walk_seeds(
     failed: list[SimulationDiverged | None] = [None] * len(sims)
     going = list(range(len(sims)))
     ticks = plan.ticks
-    for first in range(0, len(ticks), CHUNK_TICKS):
-        chunk = ticks[first : first + CHUNK_TICKS]
+    first, size = 0, CHUNK_TICKS
+    while first < len(ticks):
+        chunk = ticks[first : first + size]
         ctrl = np.empty((len(sims), len(chunk), per, 24))
         for i, tick in enumerate(chunk):
             banks.command(tick.solution.inputs)
@@ -408,6 +413,7 @@ def walk_seeds(
                 going.remove(k)
         if not going:
             break
+        first, size = first + len(chunk), min(2 * size, MAX_CHUNK_TICKS)
     banks.store()
     wall = (time.perf_counter() - wall) / len(sims) + planning
     for exc in failed:
