@@ -3,19 +3,22 @@
 A walk is what the study's `sim` measure runs for one seed (`app.physics.walk.simulate`):
 the default robot walking a tripod from standing, the walker's
 ticks at 50 Hz planned first (`plan_walk`), each tick's servo set points computed from its
-pulses (dead band, slew, top speed), MuJoCo stepping them in C (`mujoco.rollout`) at the
-converged step (0.5 ms), the loop gap, pose, feet, contact forces, fall and margins read every
-tick and the saturation of every physics step from the rollout's sensor data.
+pulses (dead band, slew, top speed), MuJoCo stepping them in C (`mujoco.rollout`, a chunk of
+ticks per call) at the converged step (0.5 ms), the loop gap, pose, feet, contact forces, fall
+and margins of every tick and the saturation of every physics step read from the rollout's
+state and sensor data.
 
 **A physics point**, the one the target (>= 0.8 of bare MuJoCo) is for, is one walk measured
 over its seeds: the walk planned once (`plan_walk`: the walker does not depend on the simulated
-state), then walked on `SEEDS` (3) seeds at dt, as `over_seeds` does; its CPU time against bare
+state), then walked on `SEEDS` (3) seeds at dt by `over_seeds` (the seeds together: one servo
+loop for all, each seed's chunks of ticks in its own rollout calls); its CPU time against bare
 MuJoCo's on the same 3 walks' steps. Also reported: a single walk with its plan (one seed, what
 a study task runs today: each seed is its own task and plans its own walk), the same walk with
 its plan given, and `antleg hexapod sim`'s point (one plan for the run at dt, its check at
 dt/2 and the 2 other seeds at dt) against bare MuJoCo on those steps (the dt/2 ones at dt/2).
 
-Baselines, in the same run, the same compiled model and the same number of steps:
+Baselines, in the same run, the same compiled model (with the sensors the walk reads, which
+MuJoCo computes at every step whether read or not) and the same number of steps:
 
 - **bare walk**: MuJoCo alone on the same walk: the point's servo set points of every physics
   step computed first, then all the steps in one `mujoco.rollout` call (`mj_step` in C, no
