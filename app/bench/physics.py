@@ -3,19 +3,22 @@
 A walk is what the study's `sim` measure runs for one seed (`app.physics.walk.simulate`):
 the default robot walking a tripod from standing, the walker's
 ticks at 50 Hz planned first (`plan_walk`), each tick's servo set points computed from its
-pulses (dead band, slew, top speed), MuJoCo stepping them in C (`mujoco.rollout`) at the
-converged step (0.5 ms), the loop gap, pose, feet, contact forces, fall and margins read every
-tick and the saturation of every physics step from the rollout's sensor data.
+pulses (dead band, slew, top speed), MuJoCo stepping them in C (`mujoco.rollout`, a chunk of
+ticks per call) at the converged step (0.5 ms), the loop gap, pose, feet, contact forces, fall
+and margins of every tick and the saturation of every physics step read from the rollout's
+state and sensor data.
 
 **A physics point**, the one the target (>= 0.8 of bare MuJoCo) is for, is one walk measured
 over its seeds: the walk planned once (`plan_walk`: the walker does not depend on the simulated
-state), then walked on `SEEDS` (3) seeds at dt, as `over_seeds` does; its CPU time against bare
+state), then walked on `SEEDS` (3) seeds at dt by `over_seeds` (the seeds together: one servo
+loop for all, each seed's chunks of ticks in its own rollout calls); its CPU time against bare
 MuJoCo's on the same 3 walks' steps. Also reported: a single walk with its plan (one seed, what
 a study task runs today: each seed is its own task and plans its own walk), the same walk with
 its plan given, and `antleg hexapod sim`'s point (one plan for the run at dt, its check at
 dt/2 and the 2 other seeds at dt) against bare MuJoCo on those steps (the dt/2 ones at dt/2).
 
-Baselines, in the same run, the same compiled model and the same number of steps:
+Baselines, in the same run, the same compiled model (with the sensors the walk reads, which
+MuJoCo computes at every step whether read or not) and the same number of steps:
 
 - **bare walk**: MuJoCo alone on the same walk: the point's servo set points of every physics
   step computed first, then all the steps in one `mujoco.rollout` call (`mj_step` in C, no
@@ -49,7 +52,7 @@ from app.hexapod.robot import Robot
 from app.kinematics import Leg
 from app.physics.mjcf import ModelOptions
 from app.physics.sim import Simulator
-from app.physics.walk import TICK_RATE_HZ, WalkPlan, plan_walk, simulate
+from app.physics.walk import TICK_RATE_HZ, Run, WalkPlan, over_seeds, plan_walk, simulate
 
 TARGET = 0.8
 """A point's rate over bare MuJoCo stepping of the same model (issue 26)."""
@@ -60,11 +63,11 @@ REALTIME_TARGET = 3.0
 """Simulated seconds per CPU second the Physics switch needs with room to spare."""
 
 
-def _point_cpu(robot: Robot, cycles: float, options: ModelOptions, **kw: object) -> tuple[float, float]:
-    """(simulated s, CPU s) of one `simulate`, the model's compile excluded (timed on its own)."""
+def _point_cpu(robot: Robot, cycles: float, options: ModelOptions, **kw: object) -> tuple[float, float, Run]:
+    """(simulated s, CPU s, the run) of one `simulate` (the model's compile is taken off later)."""
     c0 = time.process_time()
     run = simulate(robot, GAITS["tripod"], cycles=cycles, options=options, **kw)  # type: ignore[arg-type]
-    return run.sim_s, time.process_time() - c0
+    return run.sim_s, time.process_time() - c0, run
 
 
 def _tick_ctrl(sim: Simulator, inputs: np.ndarray, steps: int) -> np.ndarray:
@@ -137,19 +140,18 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     # machine shared with other work changes pace within a run, and the ratio is then still
     # that of neighbours.
     bares = [bare()]
-    sim_s, cpu = _point_cpu(robot, cycles, options)
+    sim_s, cpu, _ = _point_cpu(robot, cycles, options)
     bares.append(bare())
     point_rate = sim_s / (cpu - build_cpu)
     share = point_rate / (bare_s / float(np.mean(bares[-2:])))
-    sim_s, cpu = _point_cpu(robot, cycles, options, plan=plan)
+    sim_s, cpu, _ = _point_cpu(robot, cycles, options, plan=plan)
     bares.append(bare())
     planned_share = (sim_s / (cpu - build_cpu)) / (bare_s / float(np.mean(bares[-2:])))
     # A physics point: the walk planned once, then walked on each of its seeds at dt
     # (`over_seeds`), against bare MuJoCo on the same steps.
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
-    for s in range(SEEDS):
-        _point_cpu(robot, cycles, options, plan=shared, seed=s)
+    over_seeds(robot, tripod, tuple(range(SEEDS)), cycles=cycles, options=options, plan=shared)
     seeds_cpu = time.process_time() - c0 - SEEDS * build_cpu
     bares.append(bare())
     seeds_share = SEEDS * float(np.mean(bares[-2:])) / seeds_cpu
@@ -158,15 +160,14 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     halves = [bare_half()]
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
-    _point_cpu(robot, cycles, options, plan=shared)
+    first = _point_cpu(robot, cycles, options, plan=shared)[2]
     _point_cpu(robot, cycles, half, plan=shared)
-    for s in range(1, SEEDS):
-        _point_cpu(robot, cycles, options, plan=shared, seed=s)
+    over_seeds(robot, tripod, tuple(range(SEEDS)), cycles=cycles, options=options, first=first, plan=shared)
     sim_cpu = time.process_time() - c0 - (SEEDS + 1) * build_cpu
     halves.append(bare_half())
     bares.append(bare())
     sim_share = (SEEDS * float(np.mean(bares[-2:])) + float(np.mean(halves))) / sim_cpu
-    sim_s, cpu = _point_cpu(robot, cycles, options, stepping="loop")
+    sim_s, cpu, _ = _point_cpu(robot, cycles, options, stepping="loop")
     loop_rate = sim_s / (cpu - build_cpu)
     bare_rate = bare_s / float(np.mean(bares))
     return [
