@@ -4,8 +4,9 @@ Measures the bridge's sustained frame rate, its command-to-board latency (median
 what `command()` costs the caller, against two baselines from the same run: the theoretical
 wire time of one frame, and the synchronous approach (write a frame, wait for its TELEM).
 
-The stall figure: the board stops reading for 4 s while the leg keeps moving (a new target
-every tick); when it resumes, how many old targets reach it before the newest, and how long
+The stall figure: the board stops reading for 0.8 s while the leg keeps moving (a new target
+every tick: past the board's 250 ms hold, short of the bridge's 1 s silence limit, after which
+it E-STOPs the board instead); when it resumes, how many old targets reach it before the newest, and how long
 the newest takes, in frame periods. The baseline writes every tick's frame regardless, as the
 bridge did before its flow window: the OS buffer keeps them all.
 """
@@ -194,7 +195,8 @@ def _stall_baseline(leg: Leg, stall_s: float) -> int:
 
 def run(leg: Leg, *, quick: bool) -> list[Figure]:
     """Bridge figures against the synchronous baseline and the wire time (~3 s quick, ~14 s full)."""
-    bridge_s, sync_s, stall_s = (2.0, 0.8, 1.0) if quick else (10.0, 3.0, 4.0)
+    bridge_s, sync_s = (2.0, 0.8) if quick else (10.0, 3.0)
+    stall_s = 0.8  # (longer, and the bridge stops the silent board: no newest target to time)
     frames_per_s, latencies, calls = _bridge_phase(leg, bridge_s)
     sync_fps, sync_calls = _sync_phase(leg, sync_s)
     stale, newest_s = _stall_phase(leg, stall_s)

@@ -59,8 +59,8 @@ def _placed(page, app, client_id: int, q: tuple[float, ...]) -> list[dict]:
         placed = app.scene.labels_placed(client_id)
         if placed is None or not np.allclose(placed[0], q, atol=1e-12):
             return False
-        page_at = label_positions(page)
-        names = sorted(page_at, key=lambda name: int(name.split("/")[2]))  # /labels/{i}/…
+        page_at = {k: v for k, v in label_positions(page).items() if k.startswith("/labels/")}
+        names = sorted(page_at, key=lambda name: int(name.split("/")[2]))  # each tab's /labels/{i}/…
         at = np.array([page_at[name] for name in names], dtype=float)
         return at.shape == placed[1].shape and bool(np.allclose(at, placed[1], atol=1e-6))
 
