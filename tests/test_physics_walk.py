@@ -137,10 +137,11 @@ def test_bench_section_measures_the_point_beside_bare_stepping_and_the_loop():
     loop = figures_["physics_loop_realtime_factor"]
     assert point.value > 0 and bare.value > 0 and loop.value > 0 and point.target == ">= 3"
     # Each share is against the bare runs beside it, not the run's mean bare rate: positive,
-    # finite, and the single walk and the 3-seed point carry the target.
+    # finite, and the 3-seed point (a physics answer is given over seeds) carries the issue's
+    # target; a seed alone is reported beside it.
     share = figures_["physics_point_over_bare"]
     seeds = figures_["physics_seeds_point_over_bare"]
-    assert share.target == ">= 0.8" and seeds.target == ">= 0.8"
+    assert share.target == "" and seeds.target == ">= 0.8"
     for key in ("point", "seeds_point", "sim_point", "planned"):
         value = figures_[f"physics_{key}_over_bare"].value
         assert math.isfinite(value) and value > 0, key

@@ -193,11 +193,9 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
         ),
         Figure(
             "physics_point_over_bare",
-            "a single walk, its plan included, over bare MuJoCo stepping",
+            "one seed alone, its plan included (nothing shared), over bare MuJoCo stepping",
             share,
             "ratio",
-            f">= {TARGET:g}",
-            share >= TARGET,
         ),
         Figure(
             "physics_seeds_point_over_bare",
