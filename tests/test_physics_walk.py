@@ -21,7 +21,18 @@ from app.kinematics import Leg
 from app.physics.export import SIM_COLUMNS, sim_csv
 from app.physics.mjcf import ModelOptions
 from app.physics.sweep import bisect, with_body_mass
-from app.physics.walk import Figures, dynamic_margin, dynamic_margins, figures, simulate
+from app.physics.walk import (
+    LOADED_N,
+    LOADED_SHARE,
+    Figures,
+    dynamic_margin,
+    dynamic_margins,
+    figures,
+    simulate,
+)
+from app.study.file import parse_study
+from app.study.keys import Base, Scaling, build
+from app.study.plan import make_plan
 
 TRIPOD = GAITS["tripod"]
 
@@ -164,3 +175,26 @@ def test_dynamic_margins_of_many_ticks_are_each_ticks_margin():
     each = np.array([dynamic_margin(feet[t], forces[t]) for t in range(n)])
     assert np.array_equal(margins, each)
     assert np.isinf(margins).any() and (margins > 0).any() and (margins < 0).any()
+
+
+def test_a_quarter_size_hexapods_feet_count_as_loaded_by_their_share_of_its_weight():
+    # The 0.25× hexapod of docs/study.md (masses ~ size³, torque ~ size³ × 0.3) weighs 19 mN:
+    # its feet push a few mN each, less than the default robot's 0.01 N threshold.
+    spec = parse_study(
+        'measure = ["sim"]\n[vary]\nscale = [0.25]\ntorque_scale = [0.3]\n'
+        '[scaling]\nmass_exponent = 3\ntorque_exponent = 3\n[fixed]\ngait = "tripod"\n'
+    )
+    task = make_plan(spec, Base.default()).tasks[0]
+    point = build(task.base, task.all_values(), scaling=Scaling(**task.scaling))
+    run = simulate(
+        point.robot, point.walk.gait, velocity=point.walk.velocity, cycles=1.0, options=point.options
+    )
+    assert not run.fell and math.isfinite(run.min_dynamic_margin_m), run.min_dynamic_margin_m
+    # Inside the support polygon, near the static margin, as for the full-size robot.
+    assert 0.0 < run.min_dynamic_margin_m <= run.min_static_margin_m + 1e-3
+    feet = np.array([s.feet for s in run.samples])
+    forces = np.array([s.forces for s in run.samples])
+    assert forces[..., 2].max() < LOADED_N  # a fixed threshold would count no foot, ever
+    assert np.isneginf(dynamic_margins(feet, forces, loaded_n=LOADED_N)).all()
+    margins = dynamic_margins(feet, forces, loaded_n=LOADED_SHARE * point.robot.weight_n)
+    assert [s.dynamic_margin for s in run.samples] == margins.tolist()

@@ -88,8 +88,12 @@ STILL_M = 1e-4
 """A walk commanded to travel less than this (m) is a turn on the spot (or standing)."""
 TURNING = math.radians(0.5)
 """A commanded turn smaller than this (rad) is no turn."""
+LOADED_SHARE = 0.01
+"""A foot carrying more than this share of the robot's weight is part of the support polygon
+(a share, not a force: a 0.25× robot weighs 1/64 of the paper's, its feet a few mN each)."""
 LOADED_N = 0.01
-"""A foot carrying more than this (N) is part of the support polygon."""
+"""`dynamic_margin`'s threshold (N) where no robot is given: `LOADED_SHARE` of the default robot's
+1.2 N, rounded. A walk passes its own robot's (`loaded_n`)."""
 CHUNK_TICKS = 10
 """Walker ticks the first `mujoco.rollout` call of a walk steps; each next chunk is twice as
 long, up to `MAX_CHUNK_TICKS`. A fall inside a chunk still ends the run at the fall's tick,
@@ -453,6 +457,7 @@ class _Walk:
     def __init__(self, plan: WalkPlan, sim: Simulator, stop_on_fall: bool) -> None:
         self.plan, self.sim, self.stop_on_fall = plan, sim, stop_on_fall
         self.per = max(1, round(1.0 / TICK_RATE_HZ / sim.model.opt.timestep))
+        self.loaded_n = LOADED_SHARE * sim.robot.weight_n
         self.samples: list[Sample] = []
         self.steps = self.saturated = 0
         self.gap = sim.assembly_gap
@@ -464,7 +469,7 @@ class _Walk:
         """Take the stepped `ticks` (the plan's from index `first`); True when the run ends
         there (a fall, with `stop_on_fall`): the ticks after it do not count."""
         r = self.sim.read(ticks)
-        margins = dynamic_margins(r.feet, r.forces).tolist()
+        margins = dynamic_margins(r.feet, r.forces, loaded_n=self.loaded_n).tolist()
         for i in range(len(ticks)):
             tick = self.plan.ticks[first + i]
             pose = body_pose_of(ticks.qpos[i])
@@ -658,11 +663,11 @@ def over_seeds(
     return Seeds(tuple(seeds), tuple(runs))
 
 
-def dynamic_margin(feet: Array, forces: Array) -> float:
+def dynamic_margin(feet: Array, forces: Array, *, loaded_n: float = LOADED_N) -> float:
     """The centre of pressure of the ground forces against the loaded feet's support polygon (m).
 
-    Negative outside; -inf with no foot loaded. With one or two loaded feet the polygon is a
-    point or a segment and the margin is zero at best.
+    Negative outside; -inf with no foot loaded (pushing down by more than `loaded_n`). With one
+    or two loaded feet the polygon is a point or a segment and the margin is zero at best.
 
     Example:
         >>> feet = np.array([[0.1, 0, 0], [-0.1, 0.1, 0], [-0.1, -0.1, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]])
@@ -671,7 +676,7 @@ def dynamic_margin(feet: Array, forces: Array) -> float:
         0.0596
     """
     fz = forces[:, 2]
-    loaded = fz > LOADED_N
+    loaded = fz > loaded_n
     if not loaded.any():
         return -math.inf
     cop = (feet[loaded, :2] * fz[loaded, None]).sum(axis=0) / fz[loaded].sum()
@@ -693,7 +698,7 @@ GENERIC_M2 = 1e-12
 that tick's margin is left to `dynamic_margin`, whose hull decides such cases."""
 
 
-def dynamic_margins(feet: Array, forces: Array) -> Array:
+def dynamic_margins(feet: Array, forces: Array, *, loaded_n: float = LOADED_N) -> Array:
     """`dynamic_margin` of many ticks at once: feet and forces (T, 6, 3), margins (T,) m.
 
     A tick with three or more loaded feet, no two of them at one point and no three (nearly)
@@ -709,7 +714,7 @@ def dynamic_margins(feet: Array, forces: Array) -> Array:
         True
     """
     fz = forces[..., 2]
-    loaded = fz > LOADED_N
+    loaded = fz > loaded_n
     # The centre of pressure summed in the feet's order, unloaded feet adding an exact zero.
     weighted = np.where(loaded[..., None], feet[..., :2] * fz[..., None], 0.0)
     total = np.where(loaded, fz, 0.0).sum(axis=-1)
@@ -732,7 +737,7 @@ def dynamic_margins(feet: Array, forces: Array) -> Array:
     signed = (cop[:, None, 0] - a[..., 0]) * nx + (cop[:, None, 1] - a[..., 1]) * ny
     out = np.where(is_edge, signed, np.inf).min(axis=-1)
     for t in np.flatnonzero(~generic):
-        out[t] = dynamic_margin(feet[t], forces[t])
+        out[t] = dynamic_margin(feet[t], forces[t], loaded_n=loaded_n)
     return out
 
 

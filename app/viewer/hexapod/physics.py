@@ -38,7 +38,7 @@ from app.hexapod.polygon import support_polygon
 from app.hexapod.robot import Robot
 from app.model.urdf import ROOT_LINK, collision_boxes
 from app.physics.sim import SimulationDiverged, Simulator
-from app.physics.walk import FALL_TILT, dynamic_margin
+from app.physics.walk import FALL_TILT, LOADED_SHARE, dynamic_margin
 from app.viewer.hexapod.clock import Clock
 from app.viewer.hexapod.controller import HexapodController, HexFrame
 from app.viewer.hexapod.scene import DISPLAY_PERIOD_S, MARGIN_COLOURS, HexapodScene, ScenePose, hex_colour
@@ -334,7 +334,7 @@ class PhysicsView:
         self._busy_s += time.perf_counter() - began
         self._ticks += 1
         feet, forces = sim.feet(), sim.foot_forces()
-        dynamic = dynamic_margin(feet, forces)
+        dynamic = dynamic_margin(feet, forces, loaded_n=LOADED_SHARE * sim.robot.weight_n)
         pose = sim.body_pose()
         if not self.fell:
             if sim.belly_down():
