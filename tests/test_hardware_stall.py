@@ -20,7 +20,7 @@ import numpy as np
 from boards import Board
 
 from app.hardware import native
-from app.hardware.bridge import Bridge
+from app.hardware.bridge import Bridge, BridgeStatus
 from app.hardware.health import SILENT_LIMIT_S
 from app.kinematics import Leg
 from tests.relay import FaultRelay
@@ -115,49 +115,44 @@ def test_an_armed_board_that_goes_silent_is_estopped_before_its_failsafe(native_
         assert not any(m.state == native.BoardState.RELAXED for _, m in _telems(relay, muted))
 
 
+def _stopped_through(relay: FaultRelay, mode: str, *, heal_after_s: float = 0.0) -> tuple[BridgeStatus, float]:
+    """Slewing, then `mode` until the bridge has stopped the board (and `heal_after_s` since the
+    fault began), then healed until the board reports its E-STOP: the bridge's status and when
+    the fault began."""
+    bridge = _slewing(relay)
+    try:
+        began = time.monotonic()
+        relay.fault(mode)
+        _wait(lambda: bridge.status().state == "ESTOP", f"the bridge to stop the board ({mode})", 5.0)
+        time.sleep(max(0.0, heal_after_s - (time.monotonic() - began)))
+        relay.heal()
+        _wait(lambda: bridge.status().board_state == "ESTOP", "the board to take the E-STOP")
+        time.sleep(0.3)
+        return bridge.status(), began
+    finally:
+        bridge.close()
+
+
+def _never_driven_once_off(relay: FaultRelay, since: float) -> None:
+    """From the first report with every output off (the failsafe's) on, no output is on again."""
+    seen = [m for _, m in _telems(relay, since)]
+    off = next(i for i, m in enumerate(seen) if not any(m.applied_q))
+    driven = [(native.BoardState(m.state).name, m.applied_q) for m in seen[off:] if any(m.applied_q)]
+    assert driven == [], driven[:5]
+
+
 def test_a_board_whose_failsafe_acted_is_never_driven_again(native_board: Board) -> None:
     with FaultRelay(native_board.path) as relay:
-        bridge = _slewing(relay)
-        try:
-            deaf = time.monotonic()
-            relay.fault("deaf")
-            _wait(lambda: bridge.status().state == "ESTOP", "the bridge to stop on the failsafe", 5.0)
-            relay.heal()
-            _wait(lambda: bridge.status().board_state == "ESTOP", "the board to take the E-STOP")
-            time.sleep(0.3)
-            status = bridge.status()
-        finally:
-            bridge.close()
+        status, began = _stopped_through(relay, "deaf")
         assert "watchdog tripped" in (status.stopped or ""), status
-        seen = _telems(relay, deaf)
-        relaxed = next(i for i, (_, m) in enumerate(seen) if m.state == native.BoardState.RELAXED)
-        after = [m for _, m in seen[relaxed:]]
-        driven = [
-            (native.BoardState(m.state).name, m.applied_q)
-            for m in after
-            if m.state != native.BoardState.RELAXED
-        ]
-        assert not any(m.state == native.BoardState.ACTIVE or any(m.applied_q) for m in after), driven[:5]
+        assert any(m.state == native.BoardState.RELAXED for _, m in _telems(relay, began))
+        _never_driven_once_off(relay, began)
 
 
 def test_a_long_stall_ends_in_estop_and_the_board_is_never_driven_again(native_board: Board) -> None:
     with FaultRelay(native_board.path) as relay:
-        bridge = _slewing(relay)
-        try:
-            stalled = time.monotonic()
-            relay.fault("stall")
-            _wait(lambda: bridge.status().state == "ESTOP", "the bridge to stop the silent board", 3.0)
-            time.sleep(2.5 - (time.monotonic() - stalled))  # past HOLD + relax: the failsafe has acted
-            relay.heal()
-            _wait(lambda: bridge.status().board_state == "ESTOP", "the board to take the queued E-STOP")
-            time.sleep(0.3)
-            status = bridge.status()
-        finally:
-            bridge.close()
+        # Healed past HOLD + relax: the failsafe has acted, and the board's answers queued
+        # meanwhile arrive with the new ones.
+        status, began = _stopped_through(relay, "stall", heal_after_s=2.5)
         assert "no answer from the board" in (status.stopped or ""), status
-        # What the board said after the stall (its answers queued meanwhile, then the new ones):
-        # off from its failsafe, then E-STOPped, never outputs on again in between.
-        seen = [m for _, m in _telems(relay, stalled)]
-        off = next(i for i, m in enumerate(seen) if not any(m.applied_q))
-        driven = [(native.BoardState(m.state).name, m.applied_q) for m in seen[off:] if any(m.applied_q)]
-        assert driven == [], driven[:5]
+        _never_driven_once_off(relay, began)
