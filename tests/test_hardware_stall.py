@@ -115,7 +115,9 @@ def test_an_armed_board_that_goes_silent_is_estopped_before_its_failsafe(native_
         assert not any(m.state == native.BoardState.RELAXED for _, m in _telems(relay, muted))
 
 
-def _stopped_through(relay: FaultRelay, mode: str, *, heal_after_s: float = 0.0) -> tuple[BridgeStatus, float]:
+def _stopped_through(
+    relay: FaultRelay, mode: str, *, heal_after_s: float = 0.0
+) -> tuple[BridgeStatus, float]:
     """Slewing, then `mode` until the bridge has stopped the board (and `heal_after_s` since the
     fault began), then healed until the board reports its E-STOP: the bridge's status and when
     the fault began."""
