@@ -28,6 +28,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import numpy.typing as npt
@@ -109,7 +110,12 @@ class Gait:
         # A phase a rounding error away from a lift-off or a touchdown is that event: the ticks
         # of common rates land on those instants, and float dust must not keep one foot in the
         # air past its touchdown while the next has already lifted (three feet down in ripple).
-        return np.mod(np.round(t / self.period_s - np.asarray(self.lift_phase), _EVENT_DECIMALS), 1.0)
+        return np.mod(np.round(t / self.period_s - self._lift_phases, _EVENT_DECIMALS), 1.0)
+
+    @functools.cached_property
+    def _lift_phases(self) -> Array:
+        """`lift_phase` as an array, built once (the gait is frozen)."""
+        return np.asarray(self.lift_phase)
 
     def contact(self, t: float) -> npt.NDArray[np.bool_]:
         """(6,) True for the legs on the ground at time t."""
@@ -142,7 +148,8 @@ def bezier_swing(start: npt.ArrayLike, end: npt.ArrayLike, height: npt.ArrayLike
     p3 = np.asarray(end, dtype=float)
     s = np.asarray(s, dtype=float)[..., None]
     h = np.asarray(height, dtype=float)  # one height, or one per swing (broadcast like the points)
-    lift = np.stack([np.zeros_like(h), np.zeros_like(h), 4.0 / 3.0 * h], axis=-1)
+    lift = np.zeros((*h.shape, 3))  # (0, 0, 4/3·h), built in place
+    lift[..., 2] = 4.0 / 3.0 * h
     p1, p2 = p0 + lift, p3 + lift
     a = 1.0 - s
     return a**3 * p0 + 3.0 * a * a * s * p1 + 3.0 * a * s * s * p2 + s**3 * p3

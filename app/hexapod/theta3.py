@@ -151,7 +151,7 @@ def _values(leg, idx, feet, grid, policy, stability) -> tuple[Array, Array, Arra
         return *objective_values(leg, foot, grid, objective=policy), None
     sol = leg.ik(foot, grid)  # each foot (n, 1, 3) against its row of θ3 (n, K)
     ok = sol.reason == _OK
-    q = np.where(ok[..., None], sol.inputs, 0.0)
+    q = sol.inputs if ok.all() else np.where(ok[..., None], sol.inputs, 0.0)
     if policy == "stability":
         return np.where(ok, stability(idx, q), -np.inf), sol.inputs, None
     # `Leg.force_capability` straight down (u = −e_z: Jᵀu = −J's z row), from a Jacobian

@@ -279,7 +279,11 @@ class Leg:
             raise ValueError(f"foot must have shape (..., 3), got {p.shape}")
         th3 = np.asarray(theta3, dtype=float)
         near_q = None if near is None else np.asarray(near, dtype=float)
-        shape = np.broadcast_shapes(p.shape[:-1], th3.shape, () if near_q is None else near_q.shape[:-1])
+        # (`np.broadcast` of one coordinate each: the shape without `np.broadcast_shapes`'s cost.)
+        if near_q is None:
+            shape = np.broadcast(p[..., 0], th3).shape
+        else:
+            shape = np.broadcast(p[..., 0], th3, near_q[..., 0]).shape
         n = math.prod(shape)
         if n <= _CHUNK:
             return self._ik_near(p, th3, near_q)
@@ -348,7 +352,7 @@ class Leg:
             # 5. Each five-bar's IK. d1 = Rot(e_y, θ1)·(c2·d1⁰ + s2·e_y).
             # c2 < 0: d1 points back past the input axis, its azimuth is θ1 + π.
             az_f = np.where(c2 < 0.0, theta1 - np.copysign(np.pi, theta1), theta1)
-            q1, q2, ok_f = sfb.inputs(az_f, s2)
+            q1, q2, ok_f = sfb.inputs_of(az_f, s2)
             # d2 before Rot(e_y, θ1), in SFB-F coordinates (x = d1⁰, y = −a2, z = e_y).
             alpha, beta, gamma = cpsi, -spsi * s3, spsi * c3
             x = alpha * c2 - beta * s2
@@ -358,24 +362,20 @@ class Leg:
             xc = x * self._cp0 - y * self._sp0
             yc = x * self._sp0 + y * self._cp0
             az_c = _wrap(theta1 + np.arctan2(yc, xc))
-            q4, q3, ok_c = sfb.inputs(az_c, z)
-            inputs = np.stack(np.broadcast_arrays(q1, q2, q3, q4), axis=-1)
-            virtual = np.stack(
-                np.broadcast_arrays(theta1, np.arctan2(s2, c2), th3, np.arccos(cpsi) - self.psi0),
-                axis=-1,
-            )
+            q4, q3, ok_c = sfb.inputs_of(az_c, z)
+            # Filled in place where `np.stack(np.broadcast_arrays(...))` would build them: the
+            # same values, without their per-call cost on a few dozen points.
+            inputs = np.empty((*np.broadcast(q1, q2, q3, q4).shape, 4))
+            inputs[..., 0], inputs[..., 1], inputs[..., 2], inputs[..., 3] = q1, q2, q3, q4
+            virtual = np.empty_like(inputs)
+            virtual[..., 0], virtual[..., 1], virtual[..., 2] = theta1, np.arctan2(s2, c2), th3
+            virtual[..., 3] = np.arccos(cpsi) - self.psi0
+            out_stroke = (inputs < self._lo_t) | (inputs > self._hi_t)  # `outside_inputs`
         # An infinite or NaN coordinate makes cpsi non-finite too.
         finite = np.isfinite(cpsi) & np.isfinite(th3)
-        out_stroke = self.outside_inputs(inputs)
-        failures = (
-            ~finite,
-            ~reach,
-            ~lateral,
-            spsi < _LEG_SINGULAR_SIN,
-            ~ok_f,
-            ~ok_c,
-            *np.moveaxis(out_stroke, -1, 0),
-        )
+        failures = [~finite, ~reach, ~lateral, spsi < _LEG_SINGULAR_SIN, ~ok_f, ~ok_c]
+        if out_stroke.any():  # else no channel's test need be looked at
+            failures += [out_stroke[..., 0], out_stroke[..., 1], out_stroke[..., 2], out_stroke[..., 3]]
         # The first failing step names the reason (Reason's order is the order of the steps),
         # so apply them last to first.
         reason = np.zeros(inputs.shape[:-1], dtype=np.uint8)
@@ -576,8 +576,10 @@ class Leg:
             [-8.839, -8.839, 0.0, 0.0]
         """
         q = np.asarray(inputs, dtype=float)
-        da1, db1 = sfb.direction_derivatives(q[..., 0], q[..., 1])
-        da2, db2 = sfb.direction_derivatives(q[..., 3], q[..., 2])
+        # Both five-bars in one call: SFB-F's (q1, q2) and SFB-C's (q4, q3), element by element
+        # the same arithmetic as one call each.
+        da, db = sfb.direction_derivatives(q[..., 0::3], q[..., 1:3])
+        da1, db1, da2, db2 = da[..., 0, :], db[..., 0, :], da[..., 1, :], db[..., 1, :]
         jac = np.empty((*q.shape[:-1], 3, 4))
         jac[..., 0] = self.femur * da1 @ self.frame_f
         jac[..., 1] = self.femur * db1 @ self.frame_f

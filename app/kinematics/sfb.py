@@ -23,6 +23,7 @@ __all__ = [
     "direction_derivatives",
     "elevation",
     "inputs",
+    "inputs_of",
 ]
 
 SQRT3 = float(np.sqrt(3.0))
@@ -92,13 +93,17 @@ def inputs(azimuth: npt.ArrayLike, sin_el: npt.ArrayLike) -> tuple[Array, Array,
         >>> np.round(np.degrees([q_a, q_b]), 3).tolist(), bool(ok)
         ([10.0, -10.0], True)
     """
-    azimuth = np.asarray(azimuth, dtype=float)
-    s = np.asarray(sin_el, dtype=float)
     with np.errstate(invalid="ignore", divide="ignore"):
-        # |tan(el)/√3| ≥ 1 exactly when |el| ≥ 60°: arcsin then gives NaN by itself.
-        arg = s / (SQRT3 * np.sqrt(1.0 - s * s))
-        ok = np.abs(arg) < 1.0
-        half = np.arcsin(np.where(ok, arg, np.nan))
+        return inputs_of(np.asarray(azimuth, dtype=float), np.asarray(sin_el, dtype=float))
+
+
+def inputs_of(azimuth: Array, s: Array) -> tuple[Array, Array, Array]:
+    """`inputs` of float arrays, for a caller that has already silenced numpy's invalid and
+    divide warnings (the leg's IK): the same values, without the conversions and the context."""
+    # |tan(el)/√3| ≥ 1 exactly when |el| ≥ 60°: arcsin then gives NaN by itself.
+    arg = s / (SQRT3 * np.sqrt(1.0 - s * s))
+    ok = np.abs(arg) < 1.0
+    half = np.arcsin(np.where(ok, arg, np.nan))
     return azimuth + half, azimuth - half, ok
 
 

@@ -102,6 +102,13 @@ class MassModel:
         return {"body": body, "shafts": shafts, "distal": distal, "links": links}
 
     @functools.cached_property
+    def _fixed(self) -> Array:
+        """(3,) the mass-weighted centres that no input moves: the body's, and the shafts' along
+        their axes (e_y)."""
+        t = self._terms
+        return t["body"] + (0.0, float(t["shafts"][:, 1].sum()), 0.0)
+
+    @functools.cached_property
     def _frames(self) -> Array:
         """(2, 3, 3) the frames of SFB-F and SFB-C, rows x_s, y_s, z_s in the leg frame."""
         return np.stack([self.leg.frame_f, self.leg.frame_c])
@@ -118,7 +125,7 @@ class MassModel:
         q = np.asarray(inputs, dtype=float)
         t = self._terms
         # Both five-bars at once, in their own frames (s = SFB-F, SFB-C; branches a, b).
-        qa, qb = q[..., [0, 3]], q[..., [1, 2]]
+        qa, qb = q[..., 0::3], q[..., 1:3]  # channels (1, 4) and (2, 3): views, no copies
         sigma, delta = 0.5 * (qa + qb), 0.5 * (qa - qb)
         z = sfb.SQRT3 * np.sin(delta)
         inv = 1.0 / np.sqrt(1.0 + z * z)
@@ -134,16 +141,20 @@ class MassModel:
         basis = np.empty((*w.shape, 3))  # (…, branch, s, 3, 3)
         basis[..., 0, :] = w
         basis[..., 1, :] = d[..., None, :, :]
-        basis[..., 2, :] = _cross(w, np.broadcast_to(d[..., None, :, :], w.shape))
+        basis[..., 2, :] = _cross(w, d[..., None, :, :])
         # Into the leg frame: each five-bar's frame rows are its x, y, z axes.
         total = np.einsum("bsk,...bski,sij->...j", t["distal"], basis, self._frames)
         d_leg = np.einsum("...si,sij->...sj", d, self._frames)
         d1, d2 = d_leg[..., 0, :], d_leg[..., 1, :]
         n = _cross(d1, d2)
         norm = np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]
-        # Straight or folded leg: the plane is undefined; any normal of d1 serves the estimate.
-        n = np.where(norm > 1e-9, n / np.maximum(norm, 1e-300), _cross(d1, np.array([0.0, 1.0, 0.0])))
-        nn = np.broadcast_to(n[..., None, :], d_leg.shape)
+        plane = norm > 1e-9
+        if plane.all():  # the common case: no fallback normal to build
+            n = n / np.maximum(norm, 1e-300)
+        else:
+            # Straight or folded leg: the plane is undefined; any normal of d1 serves the estimate.
+            n = np.where(plane, n / np.maximum(norm, 1e-300), _cross(d1, np.array([0.0, 1.0, 0.0])))
+        nn = n[..., None, :]
         frames = np.empty((*d_leg.shape[:-1], 3, 3))
         frames[..., 0, :], frames[..., 1, :], frames[..., 2, :] = d_leg, nn, _cross(d_leg, nn)
         total += np.einsum("kj,...kji->...i", t["links"], frames)
@@ -152,7 +163,7 @@ class MassModel:
         c = t["shafts"]
         total[..., 0] += cq @ c[:, 0] + sq @ c[:, 2]
         total[..., 2] += cq @ c[:, 2] - sq @ c[:, 0]
-        total += t["body"] + (0.0, float(c[:, 1].sum()), 0.0)
+        total += self._fixed
         return total / self.total_kg
 
     def neutral_com(self) -> Array:
@@ -173,8 +184,9 @@ def _cross(a: Array, b: Array) -> Array:
     """a × b over the last axis: numpy's `cross` costs several times more on small arrays."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0], out[..., 1], out[..., 2] = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    x = a1 * b2 - a2 * b1
+    out = np.empty((*x.shape, 3))  # the broadcast shape, without `np.broadcast_shapes`'s cost
+    out[..., 0], out[..., 1], out[..., 2] = x, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
     return out
 
 
