@@ -138,9 +138,9 @@ def analyse(robot: Robot, solution: PoseSolution, contact: npt.ArrayLike) -> Sta
     feet_xy = solution.feet_world[stance, :2]
     pose = solution.pose
     rotation = pose.rotation
-    q = finite_inputs(solution.inputs)
-    # `centre_of_mass` and `servo_torques`, sharing the pose's rotation and the finite inputs.
-    com = rotation @ robot_com_body(robot, leg_coms_body(robot, q)) + pose.position
+    # `centre_of_mass` and `servo_torques`, sharing the pose's rotation (`leg_coms_body`
+    # evaluates the mass model at the finite inputs itself).
+    com = rotation @ robot_com_body(robot, leg_coms_body(robot, solution.inputs)) + pose.position
     polygon, margin, inward = support_and_margin(feet_xy, com[:2].tolist())
     forces = np.zeros(6)
     forces[stance] = weight_shares(feet_xy, com[:2], robot.weight_n)

@@ -110,8 +110,8 @@ def choose_theta3(
             continue
         grid = th0[idx, None] + _OFFSETS
         values, q, jac = _values(leg, idx, feet, grid, policy, stability)
-        lost = ~np.isfinite(values.max(axis=-1))
-        if not lost.any():
+        found = np.isfinite(values.max(axis=-1))
+        if found.all():
             best = _refine(leg, idx, rows, grid, values, q)
             _store(theta3, inputs, reason, idx, best)
             if jacobian is not None and best[3] is not None and jac is not None:
@@ -119,6 +119,7 @@ def choose_theta3(
             else:
                 jacobian = None
         else:
+            lost = ~found
             jacobian = None
             wide = np.broadcast_to(_SPAN_GRID, (int(lost.sum()), SPAN_SAMPLES))
             v2, q2, _ = _values(leg, idx[lost], feet, wide, policy, stability)
@@ -127,8 +128,9 @@ def choose_theta3(
             if keep.any():
                 best = _refine(leg, idx[keep], rows, grid[keep], values[keep], q[keep])
                 _store(theta3, inputs, reason, idx[keep], best)
-        failed = idx[reason[idx] != _OK]
-        if failed.size:
+        bad = reason[idx] != _OK
+        if bad.any():
+            failed = idx[bad]
             jacobian = None
             # Nothing reaches: report the verdict at the starting θ3.
             theta3[failed] = th0[failed]

@@ -423,7 +423,8 @@ class Walker:
         n, m, _ = pts.shape
         body = self.offset.to_body(pts.reshape(-1, 3)).reshape(n, m, 3)
         for leg, idx in self.robot.groups:
-            sel = np.isin(legs, idx)
+            # (One leg file for all six, the usual robot: every leg is in it, without `np.isin`.)
+            sel = np.ones(len(legs), dtype=bool) if len(idx) == 6 else np.isin(legs, idx)
             if not sel.any():
                 continue
             k = legs[sel]

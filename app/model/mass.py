@@ -134,14 +134,15 @@ class MassModel:
         d = np.empty((*qa.shape, 3))  # (…, 2, 3)
         d[..., 0], d[..., 1], d[..., 2] = np.cos(sigma) * inv, np.sin(sigma) * inv, z * inv
         k = 0.5 * sfb.SQRT3
-        w = np.empty((*q.shape[:-1], 2, 2, 3))  # (…, branch, s, 3)
-        w[..., 0, :, 0], w[..., 0, :, 1] = -k * np.sin(qa), k * np.cos(qa)
-        w[..., 1, :, 0], w[..., 1, :, 1] = k * np.sin(qb), -k * np.cos(qb)
+        # Each input's sine and cosine once: the revolute axes here, the shafts below.
+        cq, sq = np.cos(q), np.sin(q)
+        basis = np.empty((*q.shape[:-1], 2, 2, 3, 3))  # (…, branch, s, 3, 3)
+        w = basis[..., 0, :]  # (…, branch, s, 3), filled where it is kept
+        w[..., 0, :, 0], w[..., 0, :, 1] = -k * sq[..., 0::3], k * cq[..., 0::3]
+        w[..., 1, :, 0], w[..., 1, :, 1] = k * sq[..., 1:3], -k * cq[..., 1:3]
         w[..., 2] = 0.5
-        basis = np.empty((*w.shape, 3))  # (…, branch, s, 3, 3)
-        basis[..., 0, :] = w
         basis[..., 1, :] = d[..., None, :, :]
-        basis[..., 2, :] = _cross(w, d[..., None, :, :])
+        _cross(w, d[..., None, :, :], out=basis[..., 2, :])
         # Into the leg frame: each five-bar's frame rows are its x, y, z axes.
         total = np.einsum("bsk,...bski,sij->...j", t["distal"], basis, self._frames)
         d_leg = np.einsum("...si,sij->...sj", d, self._frames)
@@ -156,10 +157,10 @@ class MassModel:
             n = np.where(plane, n / np.maximum(norm, 1e-300), _cross(d1, np.array([0.0, 1.0, 0.0])))
         nn = n[..., None, :]
         frames = np.empty((*d_leg.shape[:-1], 3, 3))
-        frames[..., 0, :], frames[..., 1, :], frames[..., 2, :] = d_leg, nn, _cross(d_leg, nn)
+        frames[..., 0, :], frames[..., 1, :] = d_leg, nn
+        _cross(d_leg, nn, out=frames[..., 2, :])
         total += np.einsum("kj,...kji->...i", t["links"], frames)
         # Shafts turn about e_y: Rot(e_y, q)·c = (c_x cos q + c_z sin q, c_y, −c_x sin q + c_z cos q).
-        cq, sq = np.cos(q), np.sin(q)
         c = t["shafts"]
         total[..., 0] += cq @ c[:, 0] + sq @ c[:, 2]
         total[..., 2] += cq @ c[:, 2] - sq @ c[:, 0]
@@ -180,12 +181,14 @@ _CACHE: dict[str, MassModel] = {}
 """Models by leg-file digest: legs read from the same text share one model."""
 
 
-def _cross(a: Array, b: Array) -> Array:
-    """a × b over the last axis: numpy's `cross` costs several times more on small arrays."""
+def _cross(a: Array, b: Array, *, out: Array | None = None) -> Array:
+    """a × b over the last axis (into `out` when given): numpy's `cross` costs several times
+    more on small arrays."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     x = a1 * b2 - a2 * b1
-    out = np.empty((*x.shape, 3))  # the broadcast shape, without `np.broadcast_shapes`'s cost
+    if out is None:
+        out = np.empty((*x.shape, 3))  # the broadcast shape, without `np.broadcast_shapes`'s cost
     out[..., 0], out[..., 1], out[..., 2] = x, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
     return out
 
