@@ -110,7 +110,8 @@ class Gait:
         # A phase a rounding error away from a lift-off or a touchdown is that event: the ticks
         # of common rates land on those instants, and float dust must not keep one foot in the
         # air past its touchdown while the next has already lifted (three feet down in ripple).
-        return np.mod(np.round(t / self.period_s - self._lift_phases, _EVENT_DECIMALS), 1.0)
+        # (The array's own `round`: what `np.round` calls, without its wrapper.)
+        return np.mod((t / self.period_s - self._lift_phases).round(_EVENT_DECIMALS), 1.0)
 
     @functools.cached_property
     def _lift_phases(self) -> Array:
@@ -129,7 +130,7 @@ class Gait:
         """`contact(t)` and `swing_progress(t)` from one evaluation of the phases."""
         u = self.phase(t)
         swing = 1.0 - self.duty_factor
-        contact = np.round(u - swing, _EVENT_DECIMALS) >= 0.0
+        contact = (u - swing).round(_EVENT_DECIMALS) >= 0.0
         return contact, np.where(contact, 1.0, u / swing)
 
 
