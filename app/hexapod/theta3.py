@@ -160,7 +160,7 @@ def _values(leg, idx, feet, grid, policy, stability) -> tuple[Array, Array, Arra
     # that is kept.
     jac = leg.jacobian(q)
     with np.errstate(divide="ignore"):
-        force = np.min(leg.torque / np.abs(jac[..., 2, :]), axis=-1)
+        force = (leg.torque / np.abs(jac[..., 2, :])).min(axis=-1)
     return np.where(ok, force, -np.inf), sol.inputs, jac
 
 
@@ -174,7 +174,7 @@ def _refine(
     for every step.
     """
     k = values.shape[1]
-    best = np.argmax(values, axis=-1)
+    best = values.argmax(axis=-1)
     best_q = q[_ROWS[: len(best)], best]
     best_t = []
     reason = []

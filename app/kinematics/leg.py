@@ -373,16 +373,21 @@ class Leg:
             out_stroke = (inputs < self._lo_t) | (inputs > self._hi_t)  # `outside_inputs`
         # An infinite or NaN coordinate makes cpsi non-finite too.
         finite = np.isfinite(cpsi) & np.isfinite(th3)
-        failures = [~finite, ~reach, ~lateral, spsi < _LEG_SINGULAR_SIN, ~ok_f, ~ok_c]
+        # Each step's test as (passed, True) or (failed, False): a passing test is looked at
+        # with one `all`, and negated only where some point fails it.
+        tests = [(finite, True), (reach, True), (lateral, True), (spsi < _LEG_SINGULAR_SIN, False)]
+        tests += [(ok_f, True), (ok_c, True)]
         if out_stroke.any():  # else no channel's test need be looked at
-            failures += [out_stroke[..., 0], out_stroke[..., 1], out_stroke[..., 2], out_stroke[..., 3]]
+            tests += [(out_stroke[..., c], False) for c in range(4)]
         # The first failing step names the reason (Reason's order is the order of the steps),
         # so apply them last to first.
         reason = np.zeros(inputs.shape[:-1], dtype=np.uint8)
-        for code in range(len(failures), 0, -1):
-            failing = failures[code - 1]
-            if failing.any():  # nearly always none: no mask to broadcast
-                reason[np.broadcast_to(failing, reason.shape)] = code
+        for code in range(len(tests), 0, -1):
+            mask, passed = tests[code - 1]
+            if mask.all() if passed else not mask.any():
+                continue  # nearly always: no mask to broadcast
+            failing = ~mask if passed else mask
+            reason[np.broadcast_to(failing, reason.shape)] = code
         return IKSolution(inputs=inputs, reason=reason, virtual=virtual)
 
     def explain(self, reason: Reason, foot: tuple[float, float, float] | npt.ArrayLike | None = None) -> str:
