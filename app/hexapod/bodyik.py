@@ -152,6 +152,9 @@ def leg_coms_body(robot: Robot, inputs: npt.ArrayLike) -> Array:
     q = np.asarray(inputs, dtype=float)
     if not np.isfinite(q).all():
         q = finite_inputs(q)
+    if len(robot.groups) == 1:
+        # One leg file for all six (the usual robot): one call on the inputs as they are.
+        return robot.to_body(robot.mass_models[0].com(q))
     legs = np.empty((6, 3))
     for _leg, idx in robot.groups:
         # The distribution is the leg file's; each leg's own mass only scales it.
