@@ -15,7 +15,8 @@ loop for all, each seed's chunks of ticks in its own rollout calls); its CPU tim
 MuJoCo's on the same 3 walks' steps. Also reported: a single walk with its plan (one seed, what
 a study task runs today: each seed is its own task and plans its own walk), the same walk with
 its plan given, and `antleg hexapod sim`'s point (one plan for the run at dt, its check at
-dt/2 and the 2 other seeds at dt) against bare MuJoCo on those steps (the dt/2 ones at dt/2).
+dt/2 and the 2 other seeds at dt) against bare MuJoCo on those steps (the dt/2 ones at dt/2),
+and the plan's own CPU: per walker tick, and as a share of the physics point's.
 
 Baselines, in the same run, the same compiled model (with the sensors the walk reads, which
 MuJoCo computes at every step whether read or not) and the same number of steps:
@@ -151,6 +152,7 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
     # (`over_seeds`), against bare MuJoCo on the same steps.
     c0 = time.process_time()
     shared = plan_walk(robot, tripod, cycles=cycles)
+    plan_cpu, plan_ticks = time.process_time() - c0, len(shared.ticks)
     over_seeds(robot, tripod, tuple(range(SEEDS)), cycles=cycles, options=options, plan=shared)
     seeds_cpu = time.process_time() - c0 - SEEDS * build_cpu
     bares.append(bare())
@@ -206,6 +208,18 @@ def run(leg: Leg, *, quick: bool = False) -> list[Figure]:
             "ratio",
             f">= {TARGET:g}",
             seeds_share >= TARGET,
+        ),
+        Figure(
+            "physics_plan_tick_ms",
+            f"its plan (plan_walk, {plan_ticks} walker ticks): CPU per tick",
+            plan_cpu / plan_ticks * 1e3,
+            "ms",
+        ),
+        Figure(
+            "physics_plan_share",
+            "the plan's share of that point's CPU",
+            plan_cpu / seeds_cpu,
+            "ratio",
         ),
         Figure(
             "physics_sim_point_over_bare",
