@@ -147,7 +147,7 @@ def test_bench_section_measures_the_point_beside_bare_stepping_and_the_loop():
     assert figures_["physics_point_over_loop"].value == pytest.approx(point.value / loop.value)
     assert figures_["physics_bare_standing_realtime_factor"].value > 0
     # The plan's CPU per tick, and its share of the 3-seed point it is part of.
-    assert 0 < figures_["physics_plan_tick_ms"].value and 0 < figures_["physics_plan_share"].value < 1
+    assert figures_["physics_plan_tick_ms"].value > 0 and 0 < figures_["physics_plan_share"].value < 1
 
 
 def test_dynamic_margins_of_many_ticks_are_each_ticks_margin():

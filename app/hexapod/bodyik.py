@@ -80,7 +80,7 @@ class PoseSolution:
     @property
     def ok(self) -> bool:
         """Every leg reaches its foot."""
-        return not self.reason.any()  # `Reason.OK` is 0
+        return not np.count_nonzero(self.reason)  # `Reason.OK` is 0
 
     def messages(self) -> list[str]:
         """Each leg's reason as text."""
@@ -150,7 +150,7 @@ def finite_inputs(inputs: npt.ArrayLike) -> Array:
 def leg_coms_body(robot: Robot, inputs: npt.ArrayLike) -> Array:
     """Each leg's centre of mass (6, 3) in the body frame for its inputs (6, 4)."""
     q = np.asarray(inputs, dtype=float)
-    if not np.isfinite(q).all():
+    if np.count_nonzero(np.isfinite(q)) != q.size:
         q = finite_inputs(q)
     if len(robot.groups) == 1:
         # One leg file for all six (the usual robot): one call on the inputs as they are.

@@ -111,7 +111,7 @@ def choose_theta3(
         grid = th0[idx, None] + _OFFSETS
         values, q, jac = _values(leg, idx, feet, grid, policy, stability)
         found = np.isfinite(values.max(axis=-1))
-        if found.all():
+        if np.count_nonzero(found) == found.size:  # (a third of what `all` costs)
             best = _refine(leg, idx, rows, grid, values, q)
             _store(theta3, inputs, reason, idx, best)
             if jacobian is not None and best[3] is not None and jac is not None:
@@ -129,7 +129,7 @@ def choose_theta3(
                 best = _refine(leg, idx[keep], rows, grid[keep], values[keep], q[keep])
                 _store(theta3, inputs, reason, idx[keep], best)
         bad = reason[idx] != _OK
-        if bad.any():
+        if np.count_nonzero(bad):
             failed = idx[bad]
             jacobian = None
             # Nothing reaches: report the verdict at the starting θ3.
@@ -153,7 +153,7 @@ def _values(leg, idx, feet, grid, policy, stability) -> tuple[Array, Array, Arra
         return *objective_values(leg, foot, grid, objective=policy), None
     sol = leg.ik(foot, grid)  # each foot (n, 1, 3) against its row of θ3 (n, K)
     ok = sol.reason == _OK
-    q = sol.inputs if ok.all() else np.where(ok[..., None], sol.inputs, 0.0)
+    q = sol.inputs if np.count_nonzero(ok) == ok.size else np.where(ok[..., None], sol.inputs, 0.0)
     if policy == "stability":
         return np.where(ok, stability(idx, q), -np.inf), sol.inputs, None
     # `Leg.force_capability` straight down (u = −e_z: Jᵀu = −J's z row), from a Jacobian

@@ -377,14 +377,15 @@ class Leg:
         # with one `all`, and negated only where some point fails it.
         tests = [(finite, True), (reach, True), (lateral, True), (spsi < _LEG_SINGULAR_SIN, False)]
         tests += [(ok_f, True), (ok_c, True)]
-        if out_stroke.any():  # else no channel's test need be looked at
+        # (`np.count_nonzero` reads a mask for a third of what `any` and `all` cost.)
+        if np.count_nonzero(out_stroke):  # else no channel's test need be looked at
             tests += [(out_stroke[..., c], False) for c in range(4)]
         # The first failing step names the reason (Reason's order is the order of the steps),
         # so apply them last to first.
         reason = np.zeros(inputs.shape[:-1], dtype=np.uint8)
         for code in range(len(tests), 0, -1):
             mask, passed = tests[code - 1]
-            if mask.all() if passed else not mask.any():
+            if np.count_nonzero(mask) == (mask.size if passed else 0):
                 continue  # nearly always: no mask to broadcast
             failing = ~mask if passed else mask
             reason[np.broadcast_to(failing, reason.shape)] = code

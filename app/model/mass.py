@@ -150,7 +150,7 @@ class MassModel:
         n = _cross(d1, d2)
         norm = np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]
         plane = norm > 1e-9
-        if plane.all():  # the common case: no fallback normal to build
+        if np.count_nonzero(plane) == plane.size:  # the common case: no fallback normal to build
             n = n / np.maximum(norm, 1e-300)
         else:
             # Straight or folded leg: the plane is undefined; any normal of d1 serves the estimate.
