@@ -110,8 +110,8 @@ def choose_theta3(
             continue
         grid = th0[idx, None] + _OFFSETS
         values, q, jac = _values(leg, idx, feet, grid, policy, stability)
-        lost = ~np.isfinite(values.max(axis=-1))
-        if not lost.any():
+        found = np.isfinite(values.max(axis=-1))
+        if np.count_nonzero(found) == found.size:  # (a third of what `all` costs)
             best = _refine(leg, idx, rows, grid, values, q)
             _store(theta3, inputs, reason, idx, best)
             if jacobian is not None and best[3] is not None and jac is not None:
@@ -119,6 +119,7 @@ def choose_theta3(
             else:
                 jacobian = None
         else:
+            lost = ~found
             jacobian = None
             wide = np.broadcast_to(_SPAN_GRID, (int(lost.sum()), SPAN_SAMPLES))
             v2, q2, _ = _values(leg, idx[lost], feet, wide, policy, stability)
@@ -127,8 +128,9 @@ def choose_theta3(
             if keep.any():
                 best = _refine(leg, idx[keep], rows, grid[keep], values[keep], q[keep])
                 _store(theta3, inputs, reason, idx[keep], best)
-        failed = idx[reason[idx] != _OK]
-        if failed.size:
+        bad = reason[idx] != _OK
+        if np.count_nonzero(bad):
+            failed = idx[bad]
             jacobian = None
             # Nothing reaches: report the verdict at the starting θ3.
             theta3[failed] = th0[failed]
@@ -151,14 +153,14 @@ def _values(leg, idx, feet, grid, policy, stability) -> tuple[Array, Array, Arra
         return *objective_values(leg, foot, grid, objective=policy), None
     sol = leg.ik(foot, grid)  # each foot (n, 1, 3) against its row of θ3 (n, K)
     ok = sol.reason == _OK
-    q = np.where(ok[..., None], sol.inputs, 0.0)
+    q = sol.inputs if np.count_nonzero(ok) == ok.size else np.where(ok[..., None], sol.inputs, 0.0)
     if policy == "stability":
         return np.where(ok, stability(idx, q), -np.inf), sol.inputs, None
     # `Leg.force_capability` straight down (u = −e_z: Jᵀu = −J's z row), from a Jacobian
     # that is kept.
     jac = leg.jacobian(q)
     with np.errstate(divide="ignore"):
-        force = np.min(leg.torque / np.abs(jac[..., 2, :]), axis=-1)
+        force = (leg.torque / np.abs(jac[..., 2, :])).min(axis=-1)
     return np.where(ok, force, -np.inf), sol.inputs, jac
 
 
@@ -172,7 +174,7 @@ def _refine(
     for every step.
     """
     k = values.shape[1]
-    best = np.argmax(values, axis=-1)
+    best = values.argmax(axis=-1)
     best_q = q[_ROWS[: len(best)], best]
     best_t = []
     reason = []
