@@ -9,20 +9,32 @@ import pytest
 from tests.data import plan_ticks
 
 SAVED = np.load(plan_ticks.OUT)
-NOW = plan_ticks.arrays()
+SAME_BUILD = str(SAVED["made_with"]) == plan_ticks.made_with()
+"""The numpy and machine the file was made with: only there are the bits promised (another numpy
+release may sum in another order); elsewhere the ticks must agree to 1e-12 of their scale."""
+
+
+@pytest.fixture(scope="module")
+def now() -> dict[str, np.ndarray]:
+    return plan_ticks.arrays()
 
 
 def test_the_file_holds_every_walk_and_field() -> None:
     want = {f"{w}/{f}" for w in plan_ticks.WALKS for f in plan_ticks.FIELDS}
-    assert set(SAVED.files) - {"commit"} == want
+    assert set(SAVED.files) - {"commit", "made_with"} == want
     assert all(len(SAVED[f"{w}/t"]) > 50 for w in plan_ticks.WALKS)
 
 
 @pytest.mark.parametrize("walk", list(plan_ticks.WALKS))
 @pytest.mark.parametrize("field", plan_ticks.FIELDS)
-def test_plan_ticks_are_bit_identical(walk: str, field: str) -> None:
+def test_plan_ticks_are_bit_identical(now: dict[str, np.ndarray], walk: str, field: str) -> None:
     key = f"{walk}/{field}"
-    saved, now = SAVED[key], NOW[key]
-    assert saved.shape == now.shape and saved.dtype == now.dtype
-    # np.array_equal: equal to the bit (no NaN in a walked plan).
-    assert np.array_equal(saved, now), f"{key} differs (commit {SAVED['commit']})"
+    saved, ticks = SAVED[key], now[key]
+    assert saved.shape == ticks.shape and saved.dtype == ticks.dtype
+    where = f"{key} differs (commit {SAVED['commit']}, {SAVED['made_with']}; here {plan_ticks.made_with()})"
+    if SAME_BUILD or saved.dtype == bool:
+        # np.array_equal: equal to the bit (no NaN in a walked plan).
+        assert np.array_equal(saved, ticks), where
+    else:
+        scale = float(np.max(np.abs(saved))) or 1.0
+        assert np.allclose(ticks, saved, rtol=0.0, atol=1e-12 * scale), where

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import platform
 import subprocess
 import sys
 import tempfile
@@ -65,6 +66,12 @@ def arrays() -> dict[str, np.ndarray]:
     return out
 
 
+def made_with() -> str:
+    """What the last bits of a float computation may depend on besides the code: numpy's version
+    (its SIMD loops change between releases) and the machine."""
+    return f"numpy {np.__version__} on {platform.machine()}"
+
+
 def _from_commit(commit: str) -> None:
     root = pathlib.Path(subprocess.check_output(["git", "rev-parse", "--show-toplevel"], text=True).strip())
     full = subprocess.check_output(["git", "rev-parse", commit], cwd=root, text=True).strip()
@@ -77,7 +84,8 @@ def _from_commit(commit: str) -> None:
                 "import sys; sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[2]);"
                 "import numpy as np, app, plan_ticks;"
                 "assert app.__file__.startswith(sys.argv[1]), app.__file__;"
-                "np.savez_compressed(sys.argv[3], commit=np.array(sys.argv[4]), **plan_ticks.arrays())"
+                "np.savez_compressed(sys.argv[3], commit=np.array(sys.argv[4]),"
+                " made_with=np.array(plan_ticks.made_with()), **plan_ticks.arrays())"
             )
             args = [sys.executable, "-c", code, str(tree), str(HERE), str(OUT), full]
             subprocess.check_call(args, cwd=tree)
