@@ -114,8 +114,12 @@ _PROJECT = """([hips, feet]) => {
 def test_opening_view_frames_the_robot_beside_the_panel(page, app):
     """Every hip and foot is on the canvas, in the part the 385-px panel leaves free."""
     client = next(iter(app.server.get_clients().values()))
-    expected = app.opening_view(client.camera)
-    _wait_until(lambda: np.allclose(client.camera.look_at, expected.look_at, atol=0.5), what="the framing")
+    # (The opening view for the canvas as the page reports it now: its first report, which the
+    # framing is made for, can come before the page's layout has settled.)
+    _wait_until(
+        lambda: np.allclose(client.camera.look_at, app.opening_view(client.camera).look_at, atol=0.5),
+        what="the framing",
+    )
     time.sleep(1.0)  # drawn
     tick = app.controller.frame.tick
     hips = (app.robot.mount_position * 1e3).tolist()
