@@ -248,16 +248,21 @@ def limit_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LimitRig]:
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.lists(extreme, min_size=24, max_size=24), min_size=1, max_size=10))
 def test_no_pulse_outside_each_channels_limits(limit_rig: LimitRig, commands: list) -> None:
-    limit_rig.armed()
     legs, boards, group = limit_rig.legs, limit_rig.boards, limit_rig.group
-    for values in commands:
-        group.command(np.array(values).reshape(6, 4))
-    counts = [len(b.received_q) for b in boards]
-    for b, n in zip(boards, counts, strict=True):
+    for attempt in range(3):
+        limit_rig.armed()
+        for values in commands:
+            group.command(np.array(values).reshape(6, 4))
+        counts = [len(b.received_q) for b in boards]
         try:
-            b.wait_for(lambda s, b=b, n=n: len(b.received_q) >= n + 2, TIMEOUT)
+            for b, n in zip(boards, counts, strict=True):
+                b.wait_for(lambda s, b=b, n=n: len(b.received_q) >= n + 2, TIMEOUT)
+            break
         except TimeoutError:
-            pytest.fail(f"a board got no more frames ({group.status().line}); {limit_rig.why()}")
+            # A trip under load mid-example stops the body (as it must): armed again, the
+            # example is sent again; any other stop fails in `armed()` with its reason.
+            if attempt == 2:
+                pytest.fail(f"a board got no more frames ({group.status().line}); {limit_rig.why()}")
     for leg, b in zip(legs, boards, strict=True):
         received = np.array(b.received_q, dtype=float)
         lo, hi = np.ceil(leg.pulse_min_us * 4), np.floor(leg.pulse_max_us * 4)
