@@ -588,14 +588,13 @@ class Sender:
         assert cal is not None
         with self.s.lock:
             moving = self.s.armed and not self.s.gated and not self.s.off_pending
-            target, last = self.s.target_us, self.s.sent_q
+            target, sent_q, settled_q = self.s.target_us, self.s.sent_q, self.s.settled_q
             self.s.missed_run = 0
+        last = sent_q
         again = None
         if moving and driver.has_telemetry:
             # No target until the board has confirmed ARM and said where its outputs resumed.
             moving, last = self._resume_q is not None, self._resume_q
-            with self.s.lock:
-                sent_q, settled_q = self.s.sent_q, self.s.settled_q
             limited = math.isfinite(self._slew.step_us)  # unlimited: the newest target, whatever came before
             if limited and self._stepped and sent_q is not None and settled_q != sent_q:
                 again = sent_q  # the last step is not confirmed yet: send it again, not one beyond
