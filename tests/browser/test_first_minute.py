@@ -8,6 +8,7 @@ at its projected place on the screen, not messages sent for it.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -50,6 +51,92 @@ def _settled(page, app) -> None:
     wait_until(still, timeout=60.0)
 
 
+# drei's PivotControls paints the part under the pointer in its hover colour (#ffff40): the page's
+# own raycast, against the gizmo as it last drew it, has found the arrow there.
+_HOVERED = """() => {
+  const gizmo = window.__viserMutable.nodeRefFromName['/foot_gizmo'];
+  let found = false;
+  if (gizmo) gizmo.traverse(o => {
+    const c = o.material && o.material.color;
+    if (c && c.r > 0.95 && c.g > 0.95 && c.b < 0.3) found = true;
+  });
+  return found;
+}"""
+
+
+# Trusted pointerdowns the page has been given since it loaded (the listener is installed on the
+# first call after each load).
+_PRESSES = """() => {
+  if (window.__antlegPresses === undefined) {
+    window.__antlegPresses = 0;
+    document.addEventListener('pointerdown', e => { if (e.isTrusted) window.__antlegPresses++; }, true);
+  }
+  return window.__antlegPresses;
+}"""
+
+
+def _reopen(page, app) -> None:
+    """Reload the page and wait until it is live and its camera has settled."""
+    page.reload()
+    open_app(page, app.server.url())
+    close_notifications(page)
+    _settled(page, app)
+
+
+def _press(page, at: np.ndarray) -> bool:
+    """Rest the pointer on `at` (CSS px) until the gizmo's part there lights up, press, and say
+    whether the page was given the pointerdown.
+
+    A page drawing on the CPU may pick against the gizmo where it last drew it, until the next
+    pointer move after the next frame; so the pointer rests there, moving by a pixel, until the
+    page shows the hover.
+    """
+    page.mouse.move(*at)
+    nudges = iter(range(1, 10**6))
+
+    def lit() -> bool:
+        if page.evaluate(_HOVERED):
+            return True
+        page.mouse.move(at[0] + next(nudges) % 2, at[1])
+        return False
+
+    try:
+        wait_until(lit, timeout=30.0)
+    except AssertionError:
+        raise AssertionError(f"the gizmo never lit up under the pointer at {at}") from None
+    before = page.evaluate(_PRESSES)
+    page.mouse.down()
+    try:
+        wait_until(lambda: page.evaluate(_PRESSES) > before, timeout=3.0)
+    except AssertionError:
+        return False
+    return True
+
+
+def _grab(page, app, point_mm: np.ndarray) -> None:
+    """Press the mouse on the gizmo where it draws the scene point `point_mm`, as a person does;
+    the drag must start.
+
+    Headless chromium under load sometimes takes a press without giving the page any
+    pointerdown, and from then on none of that page's presses (about one load in forty beside
+    two busy processes). The page never saw the hand, so the hand reloads it, as a person whose
+    page ignores the mouse does, and presses again. A press the page was given must start the
+    drag.
+    """
+    for _ in range(3):
+        at = _screen(page, [point_mm])[0]
+        if _press(page, at):
+            try:
+                wait_until(lambda: app.scene._dragging)
+            except AssertionError:
+                raise AssertionError(f"the page was given the press at {at}; no drag started") from None
+            return
+        page.mouse.up()
+        warnings.warn(f"chromium gave the page no pointerdown for a press at {at}; reloaded", stacklevel=1)
+        _reopen(page, app)
+    raise AssertionError(f"three loads in a row were given no pointerdown at {point_mm} mm")
+
+
 @pytest.fixture(scope="module")
 def app() -> Iterator[object]:
     with leg_app() as served:
@@ -75,11 +162,9 @@ def test_reload_mid_drag_at_the_edge_then_drag_back_and_type(browser, app):
         assert "too far from the hip" in app.controller.pose.reason
         _settled(page, app)
         # The hand goes on pulling the gizmo's x arrow outward with the pointer: the leg stays.
-        grab, far = _screen(page, [edge + np.array([8.0, 0, 0]), edge + np.array([30.0, 0, 0])])
-        page.mouse.move(*grab)
-        page.mouse.down()
+        _grab(page, app, edge + np.array([8.0, 0, 0]))
+        (far,) = _screen(page, [edge + np.array([30.0, 0, 0])])
         page.mouse.move(*far, steps=10)
-        wait_until(lambda: app.scene._dragging)
         time.sleep(0.5)
         assert np.allclose(app.controller.pose.foot, edge / 1e3, atol=1e-5)
         page.reload()  # mid-drag: the button is still down
@@ -89,9 +174,8 @@ def test_reload_mid_drag_at_the_edge_then_drag_back_and_type(browser, app):
         _settled(page, app)
         assert not app.scene._dragging  # the closed tab's drag ended with it
         # Drag back inward with the pointer: the leg follows.
-        grab, inward = _screen(page, [edge + np.array([8.0, 0, 0]), edge])
-        page.mouse.move(*grab)
-        page.mouse.down()
+        _grab(page, app, edge + np.array([8.0, 0, 0]))
+        (inward,) = _screen(page, [edge])
         page.mouse.move(*inward, steps=10)
         page.mouse.up()
         wait_until(lambda: app.controller.pose.foot[0] * 1e3 < edge[0] - 2.0)
