@@ -10,8 +10,9 @@ from tests.data import plan_ticks
 
 SAVED = np.load(plan_ticks.OUT)
 SAME_BUILD = str(SAVED["made_with"]) == plan_ticks.made_with()
-"""The numpy and machine the file was made with: only there are the bits promised (another numpy
-release may sum in another order); elsewhere the ticks must agree to 1e-12 of their scale."""
+"""The numpy, machine and SIMD targets the file was made with: only there are the bits promised
+(another numpy release, or the same one on a CPU with other vector units, may sum in another
+order); elsewhere the ticks must agree to 1e-12 of their scale."""
 
 
 @pytest.fixture(scope="module")

@@ -22,6 +22,7 @@ import sys
 import tempfile
 
 import numpy as np
+from numpy._core import _multiarray_umath as umath
 
 HERE = pathlib.Path(__file__).resolve().parent
 OUT = HERE / "plan_ticks.npz"
@@ -68,8 +69,12 @@ def arrays() -> dict[str, np.ndarray]:
 
 def made_with() -> str:
     """What the last bits of a float computation may depend on besides the code: numpy's version
-    (its SIMD loops change between releases) and the machine."""
-    return f"numpy {np.__version__} on {platform.machine()}"
+    (its SIMD loops change between releases), the machine, and the SIMD targets numpy dispatches
+    to on this CPU (the same numpy sums and takes sines in other orders with AVX-512 than without:
+    the ticks then differ by about 1e-16 of their scale)."""
+    # numpy's own record of the targets it found on this CPU, the one `np.show_runtime` prints.
+    simd = [t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t)]
+    return f"numpy {np.__version__} on {platform.machine()} ({' '.join(simd) or 'baseline'})"
 
 
 def _from_commit(commit: str) -> None:
