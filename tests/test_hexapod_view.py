@@ -403,3 +403,28 @@ def test_the_physics_is_drawn_at_the_display_rate_while_it_steps_every_tick(app:
     print(f"physics: {ticks / span:.0f} steps/s, {draws / span:.1f} frames/s")
     assert ticks >= 2 and draws >= 2  # it steps, and it is drawn
     assert draws <= DISPLAY_HZ * span + 1, (draws, ticks, span)
+
+
+def test_stability_plots_get_data_only_in_a_tab_that_shows_them(app: HexapodApp) -> None:
+    """Hidden plots cost a page nothing: no data is sent until the tab asks for them, while the
+    leg nearest its stroke limit is named for every tab."""
+    app.controller.reset_pose()
+    plots = app.plots.add_tab(app.server)
+    assert not plots.show_plots.value and not plots.margin.visible and not plots.stroke.visible
+    before = plots.margin.data
+    try:
+        app.controller.start()
+        wait(lambda: app.controller.clock.ticks > 10, "the walk")
+        time.sleep(0.5)  # five periods of the 10 Hz plot thread
+        assert plots.margin.data is before, "a hidden plot was sent data"
+        wait(lambda: "in the last" in app.plots.worst.content, "the worst leg named")
+        plots.show_plots.value = True  # fires the callback as the page's checkbox does
+        assert plots.margin.visible and plots.stroke.visible
+        wait(lambda: plots.margin.data is not before, "the plots drawn")
+        t, margin = plots.margin.data
+        assert t[-1] <= 0.0 and len(t) > 2 and np.all(np.isfinite(margin))
+        plots.show_plots.value = False
+        assert not plots.margin.visible
+    finally:
+        app.plots.remove_tab(app.server)
+        app.controller.reset_pose()

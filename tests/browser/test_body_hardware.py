@@ -64,7 +64,7 @@ def test_the_hexapod_hardware_folder_drives_six_boards_and_estop_stops_all(brows
     page = browser.new_page()
     try:
         page.goto(app.server.url())
-        page.get_by_text("static stability margin").wait_for(timeout=60_000)
+        page.get_by_text("show plots").wait_for(timeout=60_000)
         close_notifications(page)
         _above_every_folder(page)
         page.get_by_text("Hardware", exact=True).click()

@@ -247,7 +247,7 @@ def test_hexapod_estop_while_walking_stops_the_boards_the_walker_and_the_drawn_r
     try:
         page.set_viewport_size({"width": 1280, "height": 800})
         page.goto(hex_app.server.url())
-        page.get_by_text("static stability margin").wait_for(timeout=60_000)
+        page.get_by_text("show plots").wait_for(timeout=60_000)
         close_notifications(page)
         page.evaluate(_WATCH)
         page.get_by_text("Hardware", exact=True).click()

@@ -30,8 +30,11 @@ def app() -> Iterator[object]:
 
 @pytest.fixture(scope="module")
 def page(browser, app) -> Iterator[object]:
-    with app_page(browser, app.server.url(), ready="static stability margin") as page:
+    with app_page(browser, app.server.url(), ready="show plots") as page:
         page.wait_for_function(f"() => window.__viserMutable.nodeRefFromName['{FEMUR}']", timeout=60_000)
+        # The stability plots are drawn only in a tab that asks for them.
+        page.locator("label", has_text="show plots").first.click()
+        page.get_by_text("static stability margin").wait_for(timeout=20_000)
         yield page
 
 

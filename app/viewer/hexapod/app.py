@@ -119,6 +119,7 @@ class HexapodApp:
         )
         self.controller.subscribe(self._show)
         server.on_client_connect(self._tab_opened)
+        server.on_client_disconnect(self.plots.remove_tab)
 
     def robot_sphere(self) -> tuple[np.ndarray, float]:
         """Centre and radius (mm) of a sphere round the standing robot: its hips and its feet."""
@@ -134,6 +135,7 @@ class HexapodApp:
         return fit_view(self._opening_direction, centre=centre, radius=radius, **lens(camera))
 
     def _tab_opened(self, client: viser.ClientHandle) -> None:
+        self.plots.add_tab(client)
         set_camera(client.camera, self.opening_view(client.camera))
 
     def _on_pose_drag(self, phase: str, body_world: np.ndarray) -> None:

@@ -21,7 +21,16 @@ import viser.uplot
 from app.viewer.hexapod.controller import GAITS, VELOCITY_LIMITS, HexapodController, HexFrame
 from app.viewer.hexapod.scene import MARGIN_COLOURS, hex_colour, margin_colour
 
-__all__ = ["KEYS", "GaitPanel", "PlotPanel", "PosePanel", "StatusPanel", "pose_refusal_html", "worst_leg"]
+__all__ = [
+    "KEYS",
+    "GaitPanel",
+    "PlotPanel",
+    "PosePanel",
+    "StabilityPlots",
+    "StatusPanel",
+    "pose_refusal_html",
+    "worst_leg",
+]
 
 PLOT_SECONDS = 10.0
 VX_STEP_M_S = 0.005
@@ -254,41 +263,76 @@ def status_html(frame: HexFrame) -> str:
     return "".join(parts)
 
 
-class PlotPanel:
-    """uPlot charts of the last seconds: stability margin, and each leg's stroke margin.
+class StabilityPlots:
+    """One tab's stability plots: a show checkbox and two uPlot charts on `target.gui`, in the
+    caller's folder, hidden until the checkbox is ticked (a hidden plot leaves the page)."""
 
-    The plots are context, not feedback: a thread of their own redraws them at `plot_hz`.
+    def __init__(self, target: viser.ViserServer | viser.ClientHandle) -> None:
+        gui = target.gui
+        self.show_plots = gui.add_checkbox(
+            "show plots", False, hint="draw the stability plots in this tab (they redraw ten times a second)"
+        )
+        self.margin = _plot(
+            gui,
+            "static stability margin (mm; below 0 it tips)",
+            viser.uplot.Series(label="margin (mm)", stroke=hex_colour(MARGIN_COLOURS["safe"]), width=2),
+        )
+        # One line, not six: the smallest stroke margin of any leg, and which leg it is.
+        self.stroke = _plot(
+            gui,
+            "smallest stroke margin of any leg (°)",
+            viser.uplot.Series(label="worst leg (°)", stroke="#d62728", width=2),
+        )
+
+        @self.show_plots.on_update
+        def _(_: viser.GuiEvent) -> None:
+            on = bool(self.show_plots.value)
+            self.margin.visible = on
+            self.stroke.visible = on
+
+    @property
+    def live(self) -> bool:
+        """Whether this tab wants plot data now."""
+        return bool(self.show_plots.value)
+
+
+_UNDER_THE_PLOTS = 1e9
+"""The worst-leg line's place in the Stability folder (viser shows smaller orders first)."""
+
+
+def _tab_key(target: viser.ViserServer | viser.ClientHandle) -> int:
+    return target.client_id if isinstance(target, viser.ClientHandle) else -1
+
+
+def _plot(gui: viser.GuiApi, title: str, series: viser.uplot.Series) -> viser.GuiUplotHandle:
+    return gui.add_uplot(
+        (np.zeros(2), np.zeros(2)),
+        (viser.uplot.Series(label="t (s)"), series),
+        title=title,
+        aspect=2.0,
+        scales={"x": viser.uplot.Scale(time=False, auto=True)},
+        visible=False,
+    )
+
+
+class PlotPanel:
+    """The Stability folder: the leg nearest a stroke limit, and each tab's plots of the last
+    seconds (stability margin, and the smallest stroke margin), shown on request.
+
+    The history is the robot's; showing the plots is each tab's own. A tab that does not show
+    them gets no plot data at all: measured in a page drawing on the CPU while the robot walks,
+    the two plots redrawn ten times a second made its frames about 1.5× as long, and a click
+    (E-STOP's) waits for the frame it lands in. A thread of its own redraws them at `plot_hz`.
     """
 
     def __init__(self, server: viser.ViserServer, names: tuple[str, ...], *, plot_hz: float = 10.0) -> None:
         self._history: collections.deque[tuple[float, float, np.ndarray]] = collections.deque(maxlen=2000)
         self._lock = threading.Lock()
-        gui = server.gui
-        with gui.add_folder("Stability"):
-            self.margin = gui.add_uplot(
-                (np.zeros(2), np.zeros(2)),
-                (
-                    viser.uplot.Series(label="t (s)"),
-                    viser.uplot.Series(
-                        label="margin (mm)", stroke=hex_colour(MARGIN_COLOURS["safe"]), width=2
-                    ),
-                ),
-                title="static stability margin (mm; below 0 it tips)",
-                aspect=2.0,
-                scales={"x": viser.uplot.Scale(time=False, auto=True)},
-            )
-            # One line, not six: the smallest stroke margin of any leg, and which leg it is.
-            self.stroke = gui.add_uplot(
-                (np.zeros(2), np.zeros(2)),
-                (
-                    viser.uplot.Series(label="t (s)"),
-                    viser.uplot.Series(label="worst leg (°)", stroke="#d62728", width=2),
-                ),
-                title="smallest stroke margin of any leg (°)",
-                aspect=2.0,
-                scales={"x": viser.uplot.Scale(time=False, auto=True)},
-            )
-            self.worst = gui.add_markdown("")
+        self._tabs: dict[int, StabilityPlots] = {}
+        self.folder = server.gui.add_folder("Stability")
+        with self.folder:
+            # Under every tab's plots, which are added later (when the tab connects).
+            self.worst = server.gui.add_markdown("", order=_UNDER_THE_PLOTS)
         self._names = names
         self._stop = threading.Event()
         self._thread = threading.Thread(
@@ -296,23 +340,41 @@ class PlotPanel:
         )
         self._thread.start()
 
+    def add_tab(self, target: viser.ViserServer | viser.ClientHandle) -> StabilityPlots:
+        """A tab's own plots (with the server: every tab's), fed by the plot thread."""
+        with self.folder:
+            plots = StabilityPlots(target)
+        with self._lock:
+            self._tabs[_tab_key(target)] = plots
+        return plots
+
+    def remove_tab(self, target: viser.ViserServer | viser.ClientHandle) -> None:
+        """Stop feeding a closed tab's plots."""
+        with self._lock:
+            self._tabs.pop(_tab_key(target), None)
+
     def show(self, frame: HexFrame) -> None:
         """Record a frame (cheap; the plot thread draws)."""
         with self._lock:
             self._history.append((time.monotonic(), frame.margin_m, np.degrees(frame.stroke_margin)))
 
     def draw(self) -> bool:
-        """Redraw both plots from the recent history; False when there is too little of it."""
+        """Redraw the plots of every tab that shows them from the recent history; False when
+        there is too little of it."""
         now = time.monotonic()
         with self._lock:
             recent = [h for h in self._history if now - h[0] <= PLOT_SECONDS]
+            live = [plots for plots in self._tabs.values() if plots.live]
         if len(recent) < 2:
             return False
         t = np.array([h[0] - now for h in recent])
-        margin = np.array([h[1] for h in recent]) * 1e3
         stroke = np.array([h[2] for h in recent])
-        self.margin.data = (t, np.nan_to_num(margin, nan=0.0))
-        self.stroke.data = (t, np.min(stroke, axis=1))
+        if live:
+            margin = np.nan_to_num(np.array([h[1] for h in recent]) * 1e3, nan=0.0)
+            worst = np.min(stroke, axis=1)
+            for plots in live:
+                plots.margin.data = (t, margin)
+                plots.stroke.data = (t, worst)
         text = worst_leg(stroke, self._names)
         if text != self.worst.content:
             self.worst.content = text
