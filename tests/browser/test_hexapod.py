@@ -241,3 +241,26 @@ def test_a_refused_pose_is_said_beside_its_field_and_a_stop_reads_the_walker(pag
     assert all(app.controller.frame.tick.contact)
     app.controller.halt()
     app.controller.reset_pose()
+
+
+def test_a_second_tab_shows_no_plots_until_it_asks(browser, page, app):
+    """The module's page shows its plots; a second tab opens with them off (its checkbox
+    unticked, no chart on its page) while both name the leg nearest its stroke limit."""
+    with app_page(browser, app.server.url(), ready="show plots") as two:
+        app.controller.start()
+        try:
+            _wait_until(
+                lambda: "nearest its stroke limit" in two.inner_text("body"), what="the worst leg in tab two"
+            )
+            assert "nearest its stroke limit" in page.inner_text("body")
+            assert page.get_by_text("static stability margin").count() == 1
+            assert two.get_by_text("static stability margin").count() == 0
+            box = two.locator("label", has_text="show plots").first.get_attribute("for")
+            assert not two.locator(f'[id="{box}"]').is_checked()
+            # Tab two asks for them: its charts appear; the module's page keeps its own.
+            two.locator("label", has_text="show plots").first.click()
+            two.get_by_text("static stability margin").wait_for(timeout=20_000)
+            assert page.get_by_text("static stability margin").count() == 1
+        finally:
+            app.controller.stop()
+            _wait_until(lambda: not app.controller.frame.walking, what="the stop")
