@@ -91,6 +91,16 @@ def _canvas(page, *, settle_s: float = 15.0) -> np.ndarray:
     return shot
 
 
+_UNSCROLLED = """(el) => {
+    let scrolled = 0;
+    for (let p = el.parentElement; p; p = p.parentElement) scrolled += p.scrollTop;
+    const box = el.getBoundingClientRect();
+    return [box.top + scrolled, box.height, scrolled];
+}"""
+"""An element's top and height in the page with every scrolling box at its top, and by how much they
+were scrolled."""
+
+
 def _count(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 45) -> int:
     """Pixels of this hue at any shading: the colour scaled to the pixel's brightness."""
     ref = np.asarray(rgb, dtype=float)
@@ -195,9 +205,11 @@ def test_free_cloud_coloured_by_force_with_its_legend(page, app):
     bar = workspace.quantile_bar(app.workspace._values["force"][seen], "force")
     legend = page.get_by_text(title).locator("xpath=..").inner_text()
     assert bar.tick_labels[0] in legend and bar.tick_labels[-1] in legend and "by rank" in legend
-    # The legend is in view with the cloud, without scrolling the panel.
-    box = page.get_by_text(title).bounding_box()
-    assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= 800
+    # The legend is in view with the cloud, without scrolling the panel: where it sits with the
+    # panel at its top. (Under load an opening dropdown can scroll the panel to show its options;
+    # that moves the page's view of the legend, not where the panel puts it.)
+    top, height, scrolled = page.get_by_text(title).evaluate(_UNSCROLLED)
+    assert top >= 0 and top + height <= 800, f"legend at {top:.0f} px, the panel scrolled {scrolled:.0f} px"
     _choose(page, "cloud", "none")
     _wait_until(lambda: not _scene_has(page, "/workspace/free"))
 
