@@ -30,7 +30,7 @@ from app.viewer.panels.motion import FootPanel, ServoPanel, Theta3Panel
 from app.viewer.panels.plots import TabPlots
 from app.viewer.panels.readouts import ReadoutPanel
 from app.viewer.panels.sheet import SheetFold
-from app.viewer.panels.view import TabView, ViewPanel, set_camera
+from app.viewer.panels.view import OPENING, TabView, ViewPanel
 from app.viewer.panels.workspace import WorkspacePanel
 from app.viewer.scene import MM, LegScene
 
@@ -42,8 +42,8 @@ SHARED_TAB = -1
 OPENING_FOV = math.radians(45.0)
 """Vertical field of view of a new tab: narrow enough that the hip is not distorted."""
 OPENING_ASPECT = 1.6
-"""The window the opening view is framed for (1280×800); a tab of another shape (a phone's)
-is framed again for its own canvas as it connects."""
+"""The window the initial camera is framed for (1280×800); each tab is framed again for its own
+canvas as it connects, and as that canvas changes shape (`app.viewer.framing`)."""
 
 
 class LegApp:
@@ -84,7 +84,7 @@ class LegApp:
         # A browser window is wider than tall, and the panel floats over its right edge (as at
         # 1280×800): the leg is framed in the part the panel leaves free.
         opening = preset_view(
-            "three-quarter",
+            OPENING,
             centre=centre,
             radius=radius,
             fov=OPENING_FOV,
@@ -154,23 +154,18 @@ class LegApp:
             self.folds[client.client_id] = fold
         self.scene.attach_labels(client)
         self.scene.relabel(self.controller.pose)
-        camera = client.camera
-        if camera.image_height and abs(camera.image_width / camera.image_height - OPENING_ASPECT) > 0.1:
-            # Not the window the opening view was framed for: the leg framed in the part of
-            # this canvas that the panel (a phone's bottom sheet) leaves free.
-            set_camera(camera, self.view.preset("three-quarter", camera))
+        # Framed for this tab's own canvas (the initial camera is made for 1280×800), and kept
+        # framed as the canvas changes shape until the user moves the camera.
+        self.view.open(client)
 
     def _sheet_folded(self, client: viser.ClientHandle, folded: bool) -> None:
-        # The leg framed, from where the tab looks, in the canvas the sheet now leaves free.
-        (self.view.folded.add if folded else self.view.folded.discard)(client.client_id)
-        camera = client.camera
-        set_camera(camera, self.view.fit(camera.position - camera.look_at, camera, folded=folded))
+        self.view.fold(client, folded)
 
     def _tab_closed(self, client: viser.ClientHandle) -> None:
         with self._tabs_lock:
             tab = self.tabs.pop(client.client_id, None)
             self.folds.pop(client.client_id, None)
-        self.view.folded.discard(client.client_id)
+        self.view.close(client.client_id)
         if tab is not None:
             tab[0].close()
             self.demos.remove_plots(tab[1])

@@ -315,3 +315,72 @@ def test_on_a_phone_the_panel_folds_to_a_bar_with_estop_live_and_the_leg_in_the_
         page.close()
         app.hardware.safety.show_stopped(None)
         app.controller.home()
+
+
+def _newest_client(app):
+    """The tab that connected last (this test's page)."""
+    clients = app.server.get_clients()
+    return clients[max(clients)]
+
+
+def _in_view(page, app, *, right: float, bottom: float) -> np.ndarray:
+    """The hip, the leg's middle, the foot and the gizmo's tip on the page (CSS px), each asserted
+    inside the canvas's part left of `right` and above `bottom`."""
+    pose = app.controller.pose
+    foot = np.array(pose.foot) * 1e3
+    points = _screen(
+        page, [np.zeros(3), app.scene.leg_sphere(pose.inputs)[0], foot, foot + np.array([15.0, 0.0, 0.0])]
+    )
+    for x, y in points:
+        assert 0 <= x <= right and 0 <= y <= bottom, (x, y, right, bottom)
+    return points
+
+
+def test_a_resized_window_keeps_the_leg_framed_until_the_user_moves_the_camera(browser, app):
+    """1280×800 dragged to 820 wide: the leg is framed again in the part the panel leaves free.
+    A zoom of the user's own is then kept through the next resize; a preset frames again, and
+    the window turned into a phone's frames the leg above the sheet."""
+    from app.viewer.panels.view import OPENING
+
+    app.controller.home()
+    page = browser.new_page()
+    try:
+        page.set_viewport_size({"width": 1280, "height": 800})
+        open_app(page, app.server.url())
+        close_notifications(page)
+        client = _newest_client(app)
+        framing = app.view.framing(client)
+        _settled(page, app)
+        assert framing.kept
+        page.set_viewport_size({"width": 820, "height": 800})
+        wait_until(lambda: client.camera.image_width == 820 and framing.refits >= 1)
+        framed = app.view.preset
+        wait_until(lambda: np.allclose(client.camera.position, framed(OPENING, client.camera).position))
+        _settled(page, app)
+        _in_view(page, app, right=820 - 385, bottom=800)
+        # The user zooms out: the camera is theirs now, and a resize leaves it where they put it.
+        page.mouse.move(150, 650)
+        for _ in range(3):
+            page.mouse.wheel(0, 300)
+            time.sleep(0.2)
+        wait_until(lambda: not framing.kept, timeout=20)
+        _settled(page, app)
+        theirs = client.camera.position.copy(), client.camera.look_at.copy()
+        refits = framing.refits
+        page.set_viewport_size({"width": 1280, "height": 800})
+        wait_until(lambda: client.camera.image_width == 1280)
+        time.sleep(1.0)
+        assert framing.refits == refits
+        assert np.allclose(client.camera.position, theirs[0], atol=1e-3)
+        assert np.allclose(client.camera.look_at, theirs[1], atol=1e-3)
+        # A preset is the app's framing again: kept through the window turned into a phone's.
+        page.get_by_role("button", name="¾ view").click()
+        wait_until(lambda: framing.kept)
+        page.set_viewport_size({"width": 390, "height": 844})
+        wait_until(lambda: client.camera.image_width == 390 and framing.refits > refits)
+        _settled(page, app)
+        sheet = _sheet(page, app)
+        _in_view(page, app, right=390, bottom=sheet["top"])
+    finally:
+        page.close()
+        app.controller.home()

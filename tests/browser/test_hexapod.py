@@ -264,3 +264,78 @@ def test_a_second_tab_shows_no_plots_until_it_asks(browser, page, app):
         finally:
             app.controller.stop()
             _wait_until(lambda: not app.controller.frame.walking, what="the stop")
+
+
+def _sheet(page, app) -> dict:
+    """The box of a phone's bottom sheet (the viser Paper that holds E-STOP)."""
+    return page.evaluate(
+        """(id) => { const r = document.querySelector(`.mantine-Paper-root:has([id="${id}"])`)
+              .getBoundingClientRect(); return {top: r.top, height: r.height}; }""",
+        app.hardware.safety.estop._impl.uuid,
+    )
+
+
+def _robot_on_page(page, app) -> np.ndarray:
+    """Every hip and foot of the standing robot where the page draws it (CSS px)."""
+    hips = (app.robot.mount_position * 1e3).tolist()
+    feet = (app.controller.frame.tick.solution.feet_world * 1e3).tolist()
+    return np.array(page.evaluate(_PROJECT, [hips, feet]))
+
+
+def test_a_window_turned_into_a_phone_frames_the_robot_and_its_panel_folds_with_estop_live(browser, app):
+    """1280×800 resized to 390×844: the robot is framed again above the bottom sheet. The tab's
+    Fold panel leaves the sheet's title bar alone, the robot framed in the space freed; E-STOP
+    is on screen, the element under its own centre, and a click there reaches the server.
+    Unfold panel gives the panel back."""
+    with app_page(browser, app.server.url(), ready="show plots") as tab:
+        clients = app.server.get_clients()
+        client = clients[max(clients)]
+        framing, fold = app.framings[client.client_id], app.folds[client.client_id]
+        camera = client.camera
+        _wait_until(lambda: framing.kept, what="the opening framing")
+        tab.set_viewport_size({"width": 390, "height": 844})
+        _wait_until(lambda: camera.image_width == 390 and framing.refits >= 1, what="the refit")
+        framed = app.opening_view
+        _wait_until(lambda: np.allclose(camera.look_at, framed(camera).look_at, atol=0.5), what="the framing")
+        time.sleep(1.0)  # drawn
+        sheet = _sheet(tab, app)
+        assert sheet["height"] > 300  # open: the sheet takes up to 60 % of the height
+        for x, y in _robot_on_page(tab, app):
+            assert 0 <= x <= 390 and 0 <= y <= sheet["top"], (x, y, sheet)
+        button = tab.get_by_role("button", name="Fold panel").bounding_box()
+        assert button is not None and button["y"] >= 0 and button["x"] + button["width"] <= 390
+        tab.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
+        _wait_until(lambda: fold.folded, what="the fold")
+        tab.get_by_role("button", name="Unfold panel").wait_for(timeout=20_000)
+        _wait_until(
+            lambda: np.allclose(camera.look_at, app.opening_view(camera, folded=True).look_at, atol=0.5),
+            what="the framing above the bar",
+        )
+        time.sleep(1.0)
+        sheet = _sheet(tab, app)
+        assert sheet["height"] < 80 and sheet["top"] > 844 - 80, sheet  # the title bar alone
+        points = _robot_on_page(tab, app)
+        for x, y in points:
+            assert 0 <= x <= 390 and 0 <= y <= sheet["top"], (x, y, sheet)
+        # In the freed space: the robot's middle in the middle third of what is above the bar.
+        middle = 0.5 * (points[:, 1].min() + points[:, 1].max())
+        assert (844 - 80) / 3 < middle < 2 * (844 - 80) / 3, points
+        estop_id = app.hardware.safety.estop._impl.uuid
+        box = tab.locator(f'[id="{estop_id}"]').bounding_box()
+        assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= 844, box
+        centre = [box["x"] + box["width"] / 2, box["y"] + box["height"] / 2]
+        ours = tab.evaluate(
+            """([id, x, y]) => { const e = document.elementFromPoint(x, y);
+                 return !!e && !!e.closest(`[id="${id}"]`); }""",
+            [estop_id, *centre],
+        )
+        assert ours, "something covers E-STOP with the panel folded"
+        taken = len(app.hardware.safety.taken)
+        tab.mouse.click(*centre)
+        _wait_until(lambda: len(app.hardware.safety.taken) > taken, what="E-STOP taken")
+        button = tab.get_by_role("button", name="Unfold panel").bounding_box()
+        tab.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
+        _wait_until(lambda: not fold.folded, what="the unfold")
+        _wait_until(lambda: _sheet(tab, app)["height"] > 300, what="the sheet back")
+        assert tab.get_by_role("button", name="Disarm").is_visible()
+    app.hardware.safety.show_stopped(None)

@@ -17,25 +17,24 @@ import numpy as np
 import viser
 
 from app.kinematics.channels import describe_motion, foot_motion
-from app.viewer.camera import PRESETS, Preset, View, bounding_sphere, cover, fit_view, preset_view
+from app.viewer.camera import PRESETS, Preset, View, bounding_sphere, fit_view, preset_view
 from app.viewer.controller import LegController, Pose
+from app.viewer.framing import Framing, Refit, lens
 from app.viewer.panels.workspace import CloudView, WorkspacePanel
 from app.viewer.scene import HIGHLIGHTS, MM, Highlight, LegScene
 
-__all__ = ["MOTION_CHOICES", "TabView", "ViewPanel", "lens", "set_camera"]
+__all__ = ["MOTION_CHOICES", "OPENING", "TabView", "ViewPanel"]
 
 _BUTTONS: dict[str, Preset] = {"¾ view": "three-quarter", "front": "front", "side": "side", "top": "top"}
 NO_WORKSPACE = "the workspace is still being computed (Workspace folder)"
-
-
-def set_camera(camera: viser.CameraHandle, view: View) -> None:
-    """Move a client's camera to `view` (position first: setting it drags look_at along)."""
-    camera.position = view.position
-    camera.look_at = view.look_at
+OPENING: Preset = "three-quarter"
+"""The view a new tab opens on."""
 
 
 class ViewPanel:
-    """The View folder; its camera buttons move the clicking tab's camera only."""
+    """The View folder; its camera buttons move the clicking tab's camera only, and each tab's
+    camera is kept framed by the rule it was last framed by as its canvas changes shape, until
+    the user moves it (`app.viewer.framing`)."""
 
     def __init__(
         self,
@@ -47,6 +46,8 @@ class ViewPanel:
         self._scene = scene
         self._pose = pose
         self._workspace: WorkspacePanel | None = None
+        self._lock = threading.Lock()
+        self._framings: dict[int, Framing] = {}
         self.folded: set[int] = set()
         """The tabs whose phone sheet is folded to a bar (`SheetFold`): framed in the space freed."""
         gui = server.gui
@@ -59,27 +60,63 @@ class ViewPanel:
         @self.presets.on_click
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
-                camera = event.client.camera
-                folded = event.client.client_id in self.folded
-                set_camera(camera, self.preset(_BUTTONS[self.presets.value], camera, folded=folded))
+                name = _BUTTONS[self.presets.value]
+                tab = event.client.client_id
+                self._frame(event.client, lambda camera: self.preset(name, camera, folded=tab in self.folded))
 
         @self.frame.on_click
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
-                camera = event.client.camera
-                folded = event.client.client_id in self.folded
-                set_camera(camera, self.fit(camera.position - camera.look_at, camera, folded=folded))
+                self._frame(event.client, self._keeping(event.client))
 
         @self.frame_workspace.on_click
         def _(event: viser.GuiEvent) -> None:
             ws = self._workspace.result if self._workspace is not None else None
             if event.client is not None and ws is not None:
-                camera = event.client.camera
                 centre, radius = bounding_sphere(ws.points_free * MM)
+                camera, tab = event.client.camera, event.client.client_id
                 direction = camera.position - camera.look_at
-                folded = event.client.client_id in self.folded
-                view = fit_view(direction, centre=centre, radius=radius, **lens(camera, folded=folded))
-                set_camera(camera, view)
+
+                def refit(camera: viser.CameraHandle) -> View:
+                    return fit_view(
+                        direction, centre=centre, radius=radius, **lens(camera, folded=tab in self.folded)
+                    )
+
+                self._frame(event.client, refit)
+
+    def open(self, client: viser.ClientHandle) -> None:
+        """A new tab: the opening view, framed for its own canvas and kept so."""
+        tab = client.client_id
+        self._frame(client, lambda camera: self.preset(OPENING, camera, folded=tab in self.folded))
+
+    def fold(self, client: viser.ClientHandle, folded: bool) -> None:
+        """The tab's phone sheet folded to a bar or open again: the leg framed, from where the tab
+        looks, in the canvas the sheet now leaves free."""
+        (self.folded.add if folded else self.folded.discard)(client.client_id)
+        self._frame(client, self._keeping(client))
+
+    def close(self, client_id: int) -> None:
+        """The tab has gone."""
+        with self._lock:
+            self._framings.pop(client_id, None)
+        self.folded.discard(client_id)
+
+    def framing(self, client: viser.ClientHandle) -> Framing:
+        """The tab's framing (made on first use)."""
+        with self._lock:
+            framing = self._framings.get(client.client_id)
+            if framing is None:
+                framing = self._framings[client.client_id] = Framing(client.camera)
+            return framing
+
+    def _frame(self, client: viser.ClientHandle, refit: Refit) -> None:
+        self.framing(client).frame(refit)
+
+    def _keeping(self, client: viser.ClientHandle) -> Refit:
+        """The leg fitted from the direction the tab looks now."""
+        camera, tab = client.camera, client.client_id
+        direction = camera.position - camera.look_at
+        return lambda camera: self.fit(direction, camera, folded=tab in self.folded)
 
     def watch(self, workspace: WorkspacePanel) -> None:
         """Frame the workspace once it is computed (the Workspace folder comes after this one)."""
@@ -249,12 +286,3 @@ def _enclose(
         return centre, radius
     r = 0.5 * (d + margin + radius)
     return centre + (point - centre) * ((r - radius) / d), r
-
-
-def lens(camera: viser.CameraHandle, *, folded: bool = False) -> dict[str, float]:
-    """A client's lens and what its panel hides of the canvas (`fit_view`'s keywords; `folded`:
-    a phone's sheet folded to a bar)."""
-    width, height = float(camera.image_width), float(camera.image_height)
-    aspect = width / height if height else 1.0
-    right, below = cover(width, height, folded=folded)
-    return {"fov": float(camera.fov), "aspect": aspect, "covered": right, "covered_below": below}

@@ -1,0 +1,116 @@
+"""A tab's camera, framed by the app, kept framed as its canvas changes shape until the user
+moves it.
+
+The page reports its camera again whenever its canvas is resized (a window dragged narrower, a
+phone turned, the page's first layout settling after its first report). A view framed for the
+old canvas then leaves the leg under the panel, or small in a corner. So while a tab's camera
+is still where the app last put it, a new canvas size frames it again by the same rule (a
+preset, a fit from the same direction, the robot's opening view); an orbit, pan or zoom of the
+user's own ends that until the app frames the tab again (a preset, Frame the leg, a fold).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+import viser
+
+from app.viewer.camera import View, cover
+
+__all__ = ["ECHO_S", "Framing", "Refit", "lens", "set_camera"]
+
+Refit = Callable[[viser.CameraHandle], View]
+"""The rule a tab was framed by: its camera's view for the canvas the camera reports now."""
+
+ECHO_S = 5.0
+"""How long after the app moves a camera the page may still report it elsewhere without having
+reported it there: reports sent before the move reached the page, and its animation to the view.
+Once the page has reported the view (or after this), a report away from it is the user's."""
+_AT = 1e-3
+"""A camera within this fraction of its distance to the target of the app's view is at it."""
+
+
+def set_camera(camera: viser.CameraHandle, view: View) -> None:
+    """Move a client's camera to `view` (position first: setting it drags look_at along)."""
+    camera.position = view.position
+    camera.look_at = view.look_at
+
+
+def lens(camera: viser.CameraHandle, *, folded: bool = False) -> dict[str, float]:
+    """A client's lens and what its panel hides of the canvas (`fit_view`'s keywords; `folded`:
+    a phone's sheet folded to a bar)."""
+    width, height = float(camera.image_width), float(camera.image_height)
+    aspect = width / height if height else 1.0
+    right, below = cover(width, height, folded=folded)
+    return {"fov": float(camera.fov), "aspect": aspect, "covered": right, "covered_below": below}
+
+
+def _size(camera: viser.CameraHandle) -> tuple[int, int]:
+    return int(camera.image_width), int(camera.image_height)
+
+
+def _at(camera: viser.CameraHandle, view: View) -> bool:
+    reach = float(np.linalg.norm(np.subtract(view.position, view.look_at)))
+    tol = _AT * max(reach, 1e-9)
+    return bool(
+        np.linalg.norm(np.subtract(camera.position, view.position)) <= tol
+        and np.linalg.norm(np.subtract(camera.look_at, view.look_at)) <= tol
+    )
+
+
+class Framing:
+    """One tab's camera as the app frames it.
+
+    Args:
+        camera: the tab's camera (`client.camera`).
+    """
+
+    def __init__(self, camera: viser.CameraHandle) -> None:
+        self._camera = camera
+        self._lock = threading.Lock()
+        self._refit: Refit | None = None
+        self._view: View | None = None
+        self._size = (0, 0)
+        self._moved_at = 0.0
+        self._arrived = False
+        self.refits = 0
+        """How many times a new canvas size framed the camera again (for the tests)."""
+        camera.on_update(self._reported)
+
+    @property
+    def kept(self) -> bool:
+        """The camera is still the app's: a new canvas size frames it again."""
+        with self._lock:
+            return self._refit is not None
+
+    def frame(self, refit: Refit) -> View:
+        """Move the camera to `refit`'s view for its canvas now, and keep it so as the canvas changes."""
+        with self._lock:
+            self._refit = refit
+            return self._move()
+
+    def _move(self) -> View:
+        assert self._refit is not None
+        view = self._refit(self._camera)
+        self._view, self._size, self._moved_at = view, _size(self._camera), time.monotonic()
+        self._arrived = False
+        set_camera(self._camera, view)
+        return view
+
+    def _reported(self, camera: viser.CameraHandle) -> None:
+        # On viser's thread pool, for every camera report of the tab (the app's own moves echoed).
+        with self._lock:
+            if self._refit is None or self._view is None:
+                return
+            if not _at(camera, self._view):
+                if self._arrived or time.monotonic() - self._moved_at > ECHO_S:
+                    self._refit = None  # the user's camera now
+                return
+            self._arrived = True
+            size = _size(camera)
+            if size != self._size and size[0] > 0 and size[1] > 0:
+                self.refits += 1
+                self._move()
