@@ -20,6 +20,7 @@ import viser.uplot
 
 from app.viewer.hexapod.controller import GAITS, VELOCITY_LIMITS, HexapodController, HexFrame
 from app.viewer.hexapod.scene import MARGIN_COLOURS, hex_colour, margin_colour
+from app.viewer.panels.plots import PLOT_SECONDS, ShowPlots
 
 __all__ = [
     "KEYS",
@@ -32,7 +33,6 @@ __all__ = [
     "worst_leg",
 ]
 
-PLOT_SECONDS = 10.0
 VX_STEP_M_S = 0.005
 YAW_STEP_RAD_S = math.radians(5.0)
 KEYS = {
@@ -269,31 +269,29 @@ class StabilityPlots:
 
     def __init__(self, target: viser.ViserServer | viser.ClientHandle) -> None:
         gui = target.gui
-        self.show_plots = gui.add_checkbox(
-            "show plots", False, hint="draw the stability plots in this tab (they redraw ten times a second)"
-        )
-        self.margin = _plot(
-            gui,
-            "static stability margin (mm; below 0 it tips)",
-            viser.uplot.Series(label="margin (mm)", stroke=hex_colour(MARGIN_COLOURS["safe"]), width=2),
+        hint = "draw the stability plots in this tab (they redraw ten times a second)"
+        self.shown = ShowPlots(gui, hint=hint)
+        self.show_plots = self.shown.box
+        self.margin = self.shown.add(
+            _plot(
+                gui,
+                "static stability margin (mm; below 0 it tips)",
+                viser.uplot.Series(label="margin (mm)", stroke=hex_colour(MARGIN_COLOURS["safe"]), width=2),
+            )
         )
         # One line, not six: the smallest stroke margin of any leg, and which leg it is.
-        self.stroke = _plot(
-            gui,
-            "smallest stroke margin of any leg (°)",
-            viser.uplot.Series(label="worst leg (°)", stroke="#d62728", width=2),
+        self.stroke = self.shown.add(
+            _plot(
+                gui,
+                "smallest stroke margin of any leg (°)",
+                viser.uplot.Series(label="worst leg (°)", stroke="#d62728", width=2),
+            )
         )
-
-        @self.show_plots.on_update
-        def _(_: viser.GuiEvent) -> None:
-            on = bool(self.show_plots.value)
-            self.margin.visible = on
-            self.stroke.visible = on
 
     @property
     def live(self) -> bool:
         """Whether this tab wants plot data now."""
-        return bool(self.show_plots.value)
+        return self.shown.on
 
 
 _UNDER_THE_PLOTS = 1e9
@@ -311,7 +309,6 @@ def _plot(gui: viser.GuiApi, title: str, series: viser.uplot.Series) -> viser.Gu
         title=title,
         aspect=2.0,
         scales={"x": viser.uplot.Scale(time=False, auto=True)},
-        visible=False,
     )
 
 

@@ -42,6 +42,7 @@ from app.physics.walk import FALL_TILT, LOADED_SHARE, dynamic_margin
 from app.viewer.hexapod.clock import Clock
 from app.viewer.hexapod.controller import HexapodController, HexFrame
 from app.viewer.hexapod.scene import DISPLAY_PERIOD_S, MARGIN_COLOURS, HexapodScene, ScenePose, hex_colour
+from app.viewer.panels.plots import PLOT_SECONDS
 from app.viewer.scene import MM
 
 __all__ = [
@@ -62,7 +63,6 @@ GHOST = (150, 160, 175)
 SERVO_IDLE = (110, 110, 120)
 SERVO_LIMIT = (245, 150, 20)
 FORCE = (30, 110, 220)
-PLOT_SECONDS = 10.0
 STATUS_EVERY = 5
 """Ticks between status-line updates (10 Hz at the 50 Hz clock)."""
 RATE_WINDOW_S = 3.0

@@ -9,14 +9,16 @@ thread each time, even inside a closed folder, and delayed the frame after every
 from __future__ import annotations
 
 import threading
+from typing import TypeVar
 
 import numpy as np
 import viser
 import viser.uplot
 
-__all__ = ["PLOT_SECONDS", "STYLES", "TabPlots"]
+__all__ = ["PLOT_SECONDS", "STYLES", "ShowPlots", "TabPlots"]
 
 PLOT_SECONDS = 10.0
+"""How far back every live plot reaches (both apps)."""
 STYLES = (
     # Widest first, drawn first: when traces coincide (Phase 3 drives all four alike) each
     # narrower, dashed one still shows on top of the one below.
@@ -28,6 +30,34 @@ STYLES = (
 """(colour, width px, dash pattern) per plotted channel."""
 
 
+_Shown = TypeVar("_Shown", viser.GuiButtonHandle, viser.GuiUplotHandle)
+
+
+class ShowPlots:
+    """A tab's "show plots" checkbox and the widgets it shows while ticked. A hidden plot leaves
+    the page (viser unmounts it), and the caller sends it nothing while `on` is False."""
+
+    def __init__(self, gui: viser.GuiApi, *, hint: str) -> None:
+        self.box = gui.add_checkbox("show plots", False, hint=hint)
+        self._shown: list[viser.GuiButtonHandle | viser.GuiUplotHandle] = []
+
+        @self.box.on_update
+        def _(_: viser.GuiEvent) -> None:
+            for handle in self._shown:
+                handle.visible = self.on
+
+    @property
+    def on(self) -> bool:
+        """The tab shows its plots."""
+        return bool(self.box.value)
+
+    def add(self, handle: _Shown) -> _Shown:
+        """`handle`, shown only while the box is ticked."""
+        handle.visible = self.on
+        self._shown.append(handle)
+        return handle
+
+
 class TabPlots:
     """A show checkbox, a pause button and two plots on `target.gui`, in the caller's folder
     (hidden until the checkbox is ticked)."""
@@ -35,21 +65,13 @@ class TabPlots:
     def __init__(self, target: viser.ViserServer | viser.ClientHandle) -> None:
         gui = target.gui
         self.paused = threading.Event()
-        self.show_plots = gui.add_checkbox(
-            "show plots", False, hint="draw the live plots in this tab (they redraw ten times a second)"
+        self.shown = ShowPlots(gui, hint="draw the live plots in this tab (they redraw ten times a second)")
+        self.show_plots = self.shown.box
+        self.pause = self.shown.add(
+            gui.add_button("Pause plots", hint="freeze the plots in this tab; the leg keeps moving")
         )
-        self.pause = gui.add_button(
-            "Pause plots", hint="freeze the plots in this tab; the leg keeps moving", visible=False
-        )
-        self.plot_inputs = _plot(gui, "inputs (deg)", ("ch1", "ch2", "ch3", "ch4"))
-        self.plot_foot = _plot(gui, "foot (mm)", ("x", "y", "z"))
-
-        @self.show_plots.on_update
-        def _(_: viser.GuiEvent) -> None:
-            # A hidden plot leaves the page (viser unmounts it); the plot thread then skips it.
-            on = bool(self.show_plots.value)
-            for handle in (self.pause, self.plot_inputs, self.plot_foot):
-                handle.visible = on
+        self.plot_inputs = self.shown.add(_plot(gui, "inputs (deg)", ("ch1", "ch2", "ch3", "ch4")))
+        self.plot_foot = self.shown.add(_plot(gui, "foot (mm)", ("x", "y", "z")))
 
         @self.pause.on_click
         def _(_: viser.GuiEvent) -> None:
@@ -63,7 +85,7 @@ class TabPlots:
     @property
     def live(self) -> bool:
         """Whether this tab wants plot data now: its plots shown and not paused."""
-        return bool(self.show_plots.value) and not self.paused.is_set()
+        return self.shown.on and not self.paused.is_set()
 
     def show(self, t: np.ndarray, inputs_deg: np.ndarray, foot_mm: np.ndarray) -> None:
         """Draw the last seconds, unless this tab hides or paused its plots."""
@@ -84,4 +106,4 @@ def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUpl
     data = (np.array([-PLOT_SECONDS, 0.0]), *(np.zeros(2) for _ in names))
     # The time axis is the last PLOT_SECONDS up to now, whatever plays or stops.
     x = viser.uplot.Scale(time=False, auto=False, range=(-PLOT_SECONDS, 0.0))
-    return gui.add_uplot(data, series, title=title, aspect=2.0, scales={"x": x}, visible=False)
+    return gui.add_uplot(data, series, title=title, aspect=2.0, scales={"x": x})
