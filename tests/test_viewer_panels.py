@@ -266,14 +266,14 @@ def test_foot_motion_arrow_points_where_that_channel_alone_moves_the_foot(app):
         app.controller.home()
 
 
-def test_on_a_phone_the_leg_is_framed_above_the_bottom_sheet():
-    from app.viewer.camera import SHEET, cover, fit_view
+def test_on_a_phone_the_leg_is_framed_between_the_bottom_sheet_and_estop():
+    from app.viewer.camera import PINNED_PX, SHEET, cover, fit_view
 
-    assert cover(390.0, 844.0) == (0.0, SHEET)
-    assert cover(1170.0, 2532.0) == (0.0, SHEET)  # the same phone in device pixels
+    right, below, above = cover(390.0, 844.0)
+    assert (right, below) == (0.0, SHEET) and above == pytest.approx(PINNED_PX / 844.0)
+    assert cover(1170.0, 2532.0) == pytest.approx((right, below, above))  # the same phone in device pixels
     fov, aspect = math.radians(45.0), 390.0 / 844.0
     centre, radius = np.array([5.0, -3.0, -20.0]), 30.0
-    right, below = cover(390.0, 844.0)
     view = fit_view(
         (0.6, -1.0, 0.9),
         centre=centre,
@@ -282,6 +282,7 @@ def test_on_a_phone_the_leg_is_framed_above_the_bottom_sheet():
         aspect=aspect,
         covered=right,
         covered_below=below,
+        covered_above=above,
     )
     d = np.subtract(view.look_at, view.position)
     depth = np.linalg.norm(d)
@@ -291,7 +292,9 @@ def test_on_a_phone_the_leg_is_framed_above_the_bottom_sheet():
     up = np.cross(side, fwd)
     rel = centre - np.asarray(view.position)
     ndc_y = float(np.dot(rel, up)) / (float(np.dot(rel, fwd)) * math.tan(fov / 2))
-    assert ndc_y == pytest.approx(below)  # the middle of the part above the sheet
-    # The whole sphere fits between the sheet's top edge and the window's.
+    assert ndc_y == pytest.approx(below - above)  # the middle of the part between the two
+    # The whole sphere fits between the sheet's top edge and E-STOP's band.
     half = math.asin(radius / float(np.linalg.norm(rel)))
-    assert math.tan(half) <= math.tan(fov / 2) * (1.0 - below) + 1e-9
+    assert math.tan(half) <= math.tan(fov / 2) * (1.0 - below - above) + 1e-9
+    top = math.tan(math.atan(ndc_y * math.tan(fov / 2)) + half) / math.tan(fov / 2)
+    assert top <= 1.0 - 2.0 * above + 1e-9  # the sphere's top edge below the band

@@ -21,7 +21,7 @@ import viser
 from app.hardware.bridge import Bridge
 from app.kinematics import Leg
 from app.model import ModelFiles
-from app.viewer.camera import covered, preset_view
+from app.viewer.camera import cover, preset_view
 from app.viewer.controller import DEFAULT_STRAIGHT_MARGIN, LegController, Policy, Pose
 from app.viewer.pacing import Pacer
 from app.viewer.panels.demos import DemoPanel
@@ -82,14 +82,17 @@ class LegApp:
         camera.fov = OPENING_FOV
         centre, radius = self.scene.leg_sphere(self.controller.pose.inputs)
         # A browser window is wider than tall, and the panel floats over its right edge (as at
-        # 1280×800): the leg is framed in the part the panel leaves free.
+        # 1280×800): the leg is framed in the part the panel and E-STOP leave free.
+        right, below, above = cover(1280.0, 1280.0 / OPENING_ASPECT)
         opening = preset_view(
             OPENING,
             centre=centre,
             radius=radius,
             fov=OPENING_FOV,
             aspect=OPENING_ASPECT,
-            covered=covered(1280.0),
+            covered=right,
+            covered_below=below,
+            covered_above=above,
         )
         camera.look_at = opening.look_at
         camera.position = opening.position

@@ -20,6 +20,8 @@ import numpy.typing as npt
 
 __all__ = [
     "PANEL_PX",
+    "PHONE_CSS_PX",
+    "PINNED_PX",
     "PRESETS",
     "SHEET",
     "SHEET_BAR",
@@ -35,6 +37,12 @@ __all__ = [
 PANEL_PX = 385.0
 """Width of viser's control panel (`control_width="large"`), which floats over the canvas's
 right edge (measured in chromium at 1280×800)."""
+PINNED_PX = 60.0
+"""The band along the canvas's top that E-STOP is pinned in (10 px down, 44 px tall; on a phone
+Fold panel beside it, `app.viewer.panels.safety` and `sheet`): framing keeps the leg below it."""
+PHONE_CSS_PX = 390.0
+"""The CSS width a canvas taller than wide is taken to be (a phone's; 360–430 for nearly all):
+the page reports its canvas in device pixels, and a phone's pixel ratio (2–3) is not reported."""
 SHEET = 0.6
 """How much of a phone's height viser's bottom sheet takes when open (its `maxHeight: 60%`;
 below viser's `xs` breakpoint, 576 CSS px, the panel is that sheet)."""
@@ -95,10 +103,18 @@ def covered(width_px: float, *, panel_px: float = PANEL_PX) -> float:
 
 
 def cover(
-    width_px: float, height_px: float, *, panel_px: float = PANEL_PX, folded: bool = False
-) -> tuple[float, float]:
-    """What the panel hides of a canvas: (fraction of its width at the right, of its height at
-    the bottom).
+    width_px: float,
+    height_px: float,
+    *,
+    panel_px: float = PANEL_PX,
+    folded: bool = False,
+    pinned_px: float = PINNED_PX,
+) -> tuple[float, float, float]:
+    """What the panel and the pinned E-STOP hide of a canvas: (fraction of its width at the
+    right, of its height at the bottom, of its height at the top).
+
+    E-STOP's band is `pinned_px` CSS px: of a phone's canvas taken as `PHONE_CSS_PX` wide,
+    of any other as the pixels reported.
 
     A canvas taller than wide is a phone's: there viser's panel is a sheet over the bottom
     (`SHEET` of the height, open as the page loads; `SHEET_BAR` when `folded` to its title bar).
@@ -107,12 +123,16 @@ def cover(
     its shape is.
 
     Example:
-        >>> [round(c, 3) for c in cover(1280, 800)], cover(390, 844), cover(390, 844, folded=True)
-        ([0.301, 0.0], (0.0, 0.6), (0.0, 0.08))
+        >>> [round(c, 3) for c in cover(1280, 800)], [round(c, 3) for c in cover(390, 844)]
+        ([0.301, 0.0, 0.075], [0.0, 0.6, 0.071])
+        >>> cover(390, 844, folded=True)[1]
+        0.08
     """
+    if height_px <= 0.0:
+        return covered(width_px, panel_px=panel_px), 0.0, 0.0
     if height_px > width_px > 0.0:
-        return 0.0, SHEET_BAR if folded else SHEET
-    return covered(width_px, panel_px=panel_px), 0.0
+        return 0.0, SHEET_BAR if folded else SHEET, pinned_px * width_px / (PHONE_CSS_PX * height_px)
+    return covered(width_px, panel_px=panel_px), 0.0, pinned_px / height_px
 
 
 def fit_view(
@@ -125,6 +145,7 @@ def fit_view(
     fill: float = 0.8,
     covered: float = 0.0,
     covered_below: float = 0.0,
+    covered_above: float = 0.0,
 ) -> View:
     """The camera on `direction` from `centre` at which the sphere fills `fill` of the view.
 
@@ -132,7 +153,8 @@ def fit_view(
     the tighter. `covered` is the fraction of the canvas's width a panel hides at its right:
     the sphere is then fitted into the part left of it, and centred there (the camera looks
     past the sphere's centre, to the right). `covered_below` is the fraction of its height a
-    sheet hides at the bottom (a phone's): the sphere sits in the part above. Example:
+    sheet hides at the bottom (a phone's): the sphere sits in the part above; `covered_above`
+    the fraction a band at the top hides (E-STOP's): the sphere sits below it. Example:
         >>> v = fit_view((0, -1, 0), centre=(0, 0, 0), radius=1.0, fov=math.radians(60), fill=1.0)
         >>> round(-v.position[1], 6)
         2.0
@@ -146,18 +168,18 @@ def fit_view(
     tan_v = math.tan(0.5 * fov)
     tan_h = tan_v * aspect
     # Half the visible width, as the tangent of its half-angle; the tighter of the two fits.
-    tan_visible = min(tan_v * (1.0 - covered_below), tan_h * (1.0 - covered))
+    tan_visible = min(tan_v * (1.0 - covered_below - covered_above), tan_h * (1.0 - covered))
     distance = radius / (fill * math.sin(math.atan(tan_visible)))
     c = np.asarray(centre, dtype=float)
     right = np.cross(-d, (0.0, 0.0, 1.0))
     norm = float(np.linalg.norm(right))
     # The visible part's centre sits `covered` of the half-width left of the canvas's centre,
-    # and `covered_below` of the half-height above it.
+    # and `covered_below - covered_above` of the half-height above it.
     shift = np.zeros(3)
     if norm > 1e-9:
         right = right / norm
         up = np.cross(right, -d)
-        shift = right * covered * distance * tan_h - up * covered_below * distance * tan_v
+        shift = right * covered * distance * tan_h - up * (covered_below - covered_above) * distance * tan_v
     look = c + shift
     return View(position=_vec3(look + distance * d), look_at=_vec3(look))
 
@@ -171,9 +193,10 @@ def preset_view(
     aspect: float = 1.0,
     covered: float = 0.0,
     covered_below: float = 0.0,
+    covered_above: float = 0.0,
 ) -> View:
     """A preset's camera, framing the sphere (centre, radius) left of a panel covering `covered`
-    (and above a sheet covering `covered_below`)."""
+    (above a sheet covering `covered_below`, below a band covering `covered_above`)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown view {preset!r}; choose from {', '.join(PRESETS)}")
     return fit_view(
@@ -184,6 +207,7 @@ def preset_view(
         aspect=aspect,
         covered=covered,
         covered_below=covered_below,
+        covered_above=covered_above,
     )
 
 

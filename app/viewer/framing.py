@@ -40,12 +40,18 @@ def set_camera(camera: viser.CameraHandle, view: View) -> None:
 
 
 def lens(camera: viser.CameraHandle, *, folded: bool = False) -> dict[str, float]:
-    """A client's lens and what its panel hides of the canvas (`fit_view`'s keywords; `folded`:
-    a phone's sheet folded to a bar)."""
+    """A client's lens and what its panel and the pinned E-STOP hide of the canvas (`fit_view`'s
+    keywords; `folded`: a phone's sheet folded to a bar)."""
     width, height = float(camera.image_width), float(camera.image_height)
     aspect = width / height if height else 1.0
-    right, below = cover(width, height, folded=folded)
-    return {"fov": float(camera.fov), "aspect": aspect, "covered": right, "covered_below": below}
+    right, below, above = cover(width, height, folded=folded)
+    return {
+        "fov": float(camera.fov),
+        "aspect": aspect,
+        "covered": right,
+        "covered_below": below,
+        "covered_above": above,
+    }
 
 
 def _size(camera: viser.CameraHandle) -> tuple[int, int]:

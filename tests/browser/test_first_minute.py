@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 from pages import close_notifications, leg_app, open_app, wait_until
 
+from app.viewer.camera import PINNED_PX
+
 pytestmark = pytest.mark.browser
 
 _PROJECT = """(points) => {
@@ -325,14 +327,14 @@ def _newest_client(app):
 
 def _in_view(page, app, *, right: float, bottom: float) -> np.ndarray:
     """The hip, the leg's middle, the foot and the gizmo's tip on the page (CSS px), each asserted
-    inside the canvas's part left of `right` and above `bottom`."""
+    inside the canvas's part left of `right`, above `bottom` and below E-STOP's band."""
     pose = app.controller.pose
     foot = np.array(pose.foot) * 1e3
     points = _screen(
         page, [np.zeros(3), app.scene.leg_sphere(pose.inputs)[0], foot, foot + np.array([15.0, 0.0, 0.0])]
     )
     for x, y in points:
-        assert 0 <= x <= right and 0 <= y <= bottom, (x, y, right, bottom)
+        assert 0 <= x <= right and PINNED_PX <= y <= bottom, (x, y, right, bottom)
     return points
 
 

@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 from pages import app_page, hexapod_app
 
+from app.viewer.camera import PINNED_PX
+
 pytestmark = pytest.mark.browser
 
 BODY = "/world/hexapod/body"
@@ -301,7 +303,7 @@ def test_a_window_turned_into_a_phone_frames_the_robot_and_its_panel_folds_with_
         sheet = _sheet(tab, app)
         assert sheet["height"] > 300  # open: the sheet takes up to 60 % of the height
         for x, y in _robot_on_page(tab, app):
-            assert 0 <= x <= 390 and 0 <= y <= sheet["top"], (x, y, sheet)
+            assert 0 <= x <= 390 and PINNED_PX <= y <= sheet["top"], (x, y, sheet)
         button = tab.get_by_role("button", name="Fold panel").bounding_box()
         assert button is not None and button["y"] >= 0 and button["x"] + button["width"] <= 390
         tab.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
@@ -316,7 +318,7 @@ def test_a_window_turned_into_a_phone_frames_the_robot_and_its_panel_folds_with_
         assert sheet["height"] < 80 and sheet["top"] > 844 - 80, sheet  # the title bar alone
         points = _robot_on_page(tab, app)
         for x, y in points:
-            assert 0 <= x <= 390 and 0 <= y <= sheet["top"], (x, y, sheet)
+            assert 0 <= x <= 390 and PINNED_PX <= y <= sheet["top"], (x, y, sheet)
         # In the freed space: the robot's middle in the middle third of what is above the bar.
         middle = 0.5 * (points[:, 1].min() + points[:, 1].max())
         assert (844 - 80) / 3 < middle < 2 * (844 - 80) / 3, points
