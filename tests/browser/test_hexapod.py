@@ -268,6 +268,36 @@ def test_a_second_tab_shows_no_plots_until_it_asks(browser, page, app):
             _wait_until(lambda: not app.controller.frame.walking, what="the stop")
 
 
+def test_a_tab_opened_after_a_walk_frames_the_robot_where_it_is_drawn(browser, app):
+    """The page draws the world shifted under the walking body; a tab that opens once the robot
+    has walked 150 mm and more is framed on the robot, not on where it started."""
+    start = app.controller.frame.tick.pose.position[:2].copy()
+    app.controller.set_velocity(0.035, 0.0, 0.0)
+    app.controller.start()
+    try:
+        _wait_until(
+            lambda: np.linalg.norm(app.controller.frame.tick.pose.position[:2] - start) > 0.15,
+            timeout=30,
+            what="a walk of 150 mm",
+        )
+    finally:
+        app.controller.stop()
+        _wait_until(lambda: not app.controller.frame.walking, what="the stop")
+    with app_page(browser, app.server.url(), ready="show plots") as tab:
+        clients = app.server.get_clients()
+        client = clients[max(clients)]
+        _wait_until(lambda: app.framings[client.client_id].kept, what="the opening framing")
+        time.sleep(1.5)  # drawn
+        width, height = tab.viewport_size["width"], tab.viewport_size["height"]
+        points = _robot_on_page(tab, app)
+        for x, y in points:
+            assert 0 <= x <= width - 385 and PINNED_PX <= y <= height, (x, y)
+        # In the middle of the part the panel and E-STOP leave free.
+        middle = 0.5 * (points.min(axis=0) + points.max(axis=0))
+        free = np.array([0.5 * (width - 385), 0.5 * (PINNED_PX + height)])
+        assert np.all(np.abs(middle - free) < 0.15 * np.array([width - 385, height])), (middle, free)
+
+
 def _sheet(page, app) -> dict:
     """The box of a phone's bottom sheet (the viser Paper that holds E-STOP)."""
     return page.evaluate(

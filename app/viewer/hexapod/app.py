@@ -128,11 +128,12 @@ class HexapodApp:
         server.on_client_disconnect(self._tab_closed)
 
     def robot_sphere(self) -> tuple[np.ndarray, float]:
-        """Centre and radius (mm) of a sphere round the standing robot: its hips and its feet."""
+        """Centre and radius (mm) of a sphere round the robot where the page draws it (the world
+        shifted under the body, `HexapodScene.follow`): its hips and its feet."""
         tick = self.controller.frame.tick
         hips = tick.pose.matrix()[:3, :3] @ self.robot.mount_position.T + tick.pose.matrix()[:3, 3:4]
         points = np.vstack([hips.T, tick.solution.feet_world]) * MM
-        return bounding_sphere(points)
+        return bounding_sphere(points + self.scene.shift_mm)
 
     def opening_view(self, camera: viser.CameraHandle, *, folded: bool = False) -> View:
         """The opening direction, the robot framed in the part of this tab's canvas that the

@@ -152,6 +152,8 @@ class HexapodScene:
         scene.set_up_direction("+z")
         self.follow = True
         """Keep the body's ground point at the origin of the view (the world moves under it)."""
+        self.shift_mm = np.zeros(3)
+        """How far the world is drawn shifted (mm): a world point is drawn at point + shift."""
         # Measured in a software-rendered page while the robot walks (chromium CPU per frame,
         # and E-STOP's click → server beside two busy processes): the default lights' three
         # shadow-map cascades and an infinite grid, whose shader covers everything up to the
@@ -281,7 +283,8 @@ class HexapodScene:
             self.body.wxyz = body_wxyz
             self.body.position = body_mm
             if self.follow:
-                self._world.position = (-body_mm[0], -body_mm[1], 0.0)
+                self.shift_mm = np.array([-body_mm[0], -body_mm[1], 0.0])
+                self._world.position = tuple(self.shift_mm)
             with self._lock:
                 dragging = self._dragging
             if not dragging:  # while the user holds the gizmo it is theirs
