@@ -162,13 +162,13 @@ class LegApp:
         self.view.open(client)
 
     def _sheet_folded(self, client: viser.ClientHandle, folded: bool) -> None:
-        self.view.fold(client, folded)
+        self.view.framer.fold(client, folded)
 
     def _tab_closed(self, client: viser.ClientHandle) -> None:
         with self._tabs_lock:
             tab = self.tabs.pop(client.client_id, None)
             self.folds.pop(client.client_id, None)
-        self.view.close(client.client_id)
+        self.view.framer.close(client.client_id)
         if tab is not None:
             tab[0].close()
             self.demos.remove_plots(tab[1])

@@ -16,11 +16,12 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+import numpy.typing as npt
 import viser
 
-from app.viewer.camera import View, cover
+from app.viewer.camera import View, cover, fit_view
 
-__all__ = ["ECHO_S", "Framing", "Refit", "lens", "set_camera"]
+__all__ = ["ECHO_S", "Framer", "Framing", "Refit", "Sphere", "lens", "set_camera"]
 
 Refit = Callable[[viser.CameraHandle], View]
 """The rule a tab was framed by: its camera's view for the canvas the camera reports now."""
@@ -120,3 +121,77 @@ class Framing:
             if size != self._size and size[0] > 0 and size[1] > 0:
                 self.refits += 1
                 self._move()
+
+
+Sphere = Callable[[], tuple[np.ndarray, float]]
+"""A subject to frame: the centre (3,) and radius of a sphere round it now, in scene units."""
+
+
+class Framer:
+    """Every tab's framing of one subject (the leg, the robot): the opening view, the View
+    folder's buttons and a phone sheet's fold all frame a tab through it, each kept as the tab's
+    canvas changes shape.
+
+    Args:
+        subject: the sphere round what is framed, read again at every refit (the leg's pose and
+            the walking robot move).
+    """
+
+    def __init__(self, subject: Sphere) -> None:
+        self._subject = subject
+        self._lock = threading.Lock()
+        self._framings: dict[int, Framing] = {}
+        self._folded: set[int] = set()
+
+    def framing(self, client: viser.ClientHandle) -> Framing:
+        """The tab's framing (made on first use)."""
+        with self._lock:
+            framing = self._framings.get(client.client_id)
+            if framing is None:
+                framing = self._framings[client.client_id] = Framing(client.camera)
+            return framing
+
+    def folded(self, client_id: int) -> bool:
+        """The tab's phone sheet is folded to a bar (the subject framed in the space freed)."""
+        with self._lock:
+            return client_id in self._folded
+
+    def view(
+        self,
+        direction: npt.ArrayLike,
+        camera: viser.CameraHandle,
+        *,
+        folded: bool = False,
+        subject: Sphere | None = None,
+    ) -> View:
+        """The subject (or `subject`) seen from `direction`, fitted to this camera's canvas."""
+        centre, radius = (subject or self._subject)()
+        return fit_view(direction, centre=centre, radius=radius, **lens(camera, folded=folded))
+
+    def look_from(
+        self, client: viser.ClientHandle, direction: npt.ArrayLike, *, subject: Sphere | None = None
+    ) -> None:
+        """Frame the tab on the subject (or `subject`) from `direction`, and keep it so."""
+        tab = client.client_id
+        d = np.asarray(direction, dtype=float).copy()
+        self.framing(client).frame(
+            lambda camera: self.view(d, camera, folded=self.folded(tab), subject=subject)
+        )
+
+    def refit(self, client: viser.ClientHandle, *, subject: Sphere | None = None) -> None:
+        """Frame the tab on the subject from the direction it looks now."""
+        camera = client.camera
+        self.look_from(client, camera.position - camera.look_at, subject=subject)
+
+    def fold(self, client: viser.ClientHandle, folded: bool) -> None:
+        """The tab's phone sheet folded to a bar or open again: framed, from where the tab looks,
+        in the canvas the sheet now leaves free."""
+        with self._lock:
+            (self._folded.add if folded else self._folded.discard)(client.client_id)
+        self.refit(client)
+
+    def close(self, client_id: int) -> None:
+        """The tab has gone."""
+        with self._lock:
+            self._framings.pop(client_id, None)
+            self._folded.discard(client_id)

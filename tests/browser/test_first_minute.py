@@ -351,7 +351,7 @@ def test_a_resized_window_keeps_the_leg_framed_until_the_user_moves_the_camera(b
         open_app(page, app.server.url())
         close_notifications(page)
         client = _newest_client(app)
-        framing = app.view.framing(client)
+        framing = app.view.framer.framing(client)
         _settled(page, app)
         assert framing.kept
         page.set_viewport_size({"width": 820, "height": 800})

@@ -286,7 +286,7 @@ def test_a_tab_opened_after_a_walk_frames_the_robot_where_it_is_drawn(browser, a
     with app_page(browser, app.server.url(), ready="show plots") as tab:
         clients = app.server.get_clients()
         client = clients[max(clients)]
-        _wait_until(lambda: app.framings[client.client_id].kept, what="the opening framing")
+        _wait_until(lambda: app.framer.framing(client).kept, what="the opening framing")
         time.sleep(1.5)  # drawn
         width, height = tab.viewport_size["width"], tab.viewport_size["height"]
         points = _robot_on_page(tab, app)
@@ -322,7 +322,7 @@ def test_a_window_turned_into_a_phone_frames_the_robot_and_its_panel_folds_with_
     with app_page(browser, app.server.url(), ready="show plots") as tab:
         clients = app.server.get_clients()
         client = clients[max(clients)]
-        framing, fold = app.framings[client.client_id], app.folds[client.client_id]
+        framing, fold = app.framer.framing(client), app.folds[client.client_id]
         camera = client.camera
         _wait_until(lambda: framing.kept, what="the opening framing")
         tab.set_viewport_size({"width": 390, "height": 844})
@@ -371,3 +371,35 @@ def test_a_window_turned_into_a_phone_frames_the_robot_and_its_panel_folds_with_
         _wait_until(lambda: _sheet(tab, app)["height"] > 300, what="the sheet back")
         assert tab.get_by_role("button", name="Disarm").is_visible()
     app.hardware.safety.show_stopped(None)
+
+
+def _from_above(camera) -> float:
+    """The cosine of the camera's direction from the vertical."""
+    direction = camera.position - camera.look_at
+    return float(direction[2] / np.linalg.norm(direction))
+
+
+def test_the_view_folder_turns_the_camera_and_frames_the_robot_again(page, app):
+    """View → top looks straight down on the robot; after a zoom of the user's own, Frame the
+    robot brings it back into the part of the canvas the panel leaves free, from above still."""
+    clients = app.server.get_clients()
+    client = clients[min(clients)]  # the module's page
+    camera = client.camera
+    page.get_by_text("View", exact=True).click()
+    page.get_by_role("button", name="top", exact=True).click()
+    _wait_until(lambda: _from_above(camera) > 0.99, what="the top view")
+    page.mouse.move(200, 600)
+    fitted = np.linalg.norm(camera.position - camera.look_at)
+    for _ in range(5):
+        page.mouse.wheel(0, 400)
+        time.sleep(0.2)
+    _wait_until(lambda: np.linalg.norm(camera.position - camera.look_at) > 1.2 * fitted, what="the zoom")
+    page.get_by_role("button", name="Frame the robot").click()
+    _wait_until(
+        lambda: abs(np.linalg.norm(camera.position - camera.look_at) / fitted - 1) < 0.05, what="the refit"
+    )
+    time.sleep(1.0)  # drawn
+    width, height = page.viewport_size["width"], page.viewport_size["height"]
+    for x, y in _robot_on_page(page, app):
+        assert 0 <= x <= width - 385 and PINNED_PX <= y <= height, (x, y)
+    assert _from_above(camera) > 0.99

@@ -30,8 +30,8 @@ import viser
 from app.hardware.observer import BoardObserver
 from app.hexapod.robot import Robot
 from app.model import resolve_urdf
-from app.viewer.camera import View, bounding_sphere, fit_view
-from app.viewer.framing import Framing, lens
+from app.viewer.camera import View, bounding_sphere
+from app.viewer.framing import Framer
 from app.viewer.hexapod.controller import MARGIN_LOW_M, HexapodController, HexFrame
 from app.viewer.hexapod.hardware import HexHardwarePanel
 from app.viewer.hexapod.links import LinkChain
@@ -39,6 +39,7 @@ from app.viewer.hexapod.panels import GaitPanel, PlotPanel, PosePanel, StatusPan
 from app.viewer.hexapod.physics import PhysicsView
 from app.viewer.hexapod.scene import DISPLAY_HZ, DISPLAY_PERIOD_S, HexapodScene, ScenePose
 from app.viewer.pacing import Pacer
+from app.viewer.panels.presets import BUTTONS, CameraButtons
 from app.viewer.panels.sheet import SheetFold
 from app.viewer.scene import MM
 
@@ -118,9 +119,16 @@ class HexapodApp:
         self.display = Pacer(
             self._draw, lock=self.controller.lock, period_s=DISPLAY_PERIOD_S, continuous=TICK_SOURCES
         )
+        self.framer = Framer(self.robot_sphere)
+        """Every tab's framing of the robot, kept as its canvas changes shape."""
+        with server.gui.add_folder("View", expand_by_default=False):
+            self.camera = CameraButtons(
+                server.gui,
+                self.framer,
+                subject="robot",
+                directions={**BUTTONS, "¾ view": self._opening_direction},
+            )
         self._tabs_lock = threading.Lock()
-        self.framings: dict[int, Framing] = {}
-        """Client id → that tab's camera, kept framed as its canvas changes shape."""
         self.folds: dict[int, SheetFold] = {}
         """Client id → that tab's fold of its phone panel to a bar."""
         self.controller.subscribe(self._show)
@@ -139,38 +147,21 @@ class HexapodApp:
         """The opening direction, the robot framed in the part of this tab's canvas that the
         panel leaves free (at the right, or above a phone's bottom sheet; `folded`: the sheet
         folded to its bar)."""
-        centre, radius = self.robot_sphere()
-        return fit_view(self._opening_direction, centre=centre, radius=radius, **lens(camera, folded=folded))
+        return self.framer.view(self._opening_direction, camera, folded=folded)
 
     def _tab_opened(self, client: viser.ClientHandle) -> None:
         self.plots.add_tab(client)
-        fold = SheetFold(client, estop_id=self.hardware.safety.estop._impl.uuid, on_change=self._sheet_folded)
-        framing = Framing(client.camera)
+        fold = SheetFold(client, estop_id=self.hardware.safety.estop._impl.uuid, on_change=self.framer.fold)
         with self._tabs_lock:
-            self.framings[client.client_id] = framing
             self.folds[client.client_id] = fold
         # Kept framed as the canvas changes shape (its first report can come before the page's
         # layout has settled), until the user moves the camera.
-        framing.frame(lambda camera: self.opening_view(camera, folded=fold.folded))
-
-    def _sheet_folded(self, client: viser.ClientHandle, folded: bool) -> None:
-        # The robot framed in the canvas the sheet now leaves free, from where the tab looks.
-        with self._tabs_lock:
-            framing = self.framings.get(client.client_id)
-        if framing is None:
-            return
-        direction = client.camera.position - client.camera.look_at
-
-        def refit(camera: viser.CameraHandle) -> View:
-            centre, radius = self.robot_sphere()
-            return fit_view(direction, centre=centre, radius=radius, **lens(camera, folded=folded))
-
-        framing.frame(refit)
+        self.framer.look_from(client, self._opening_direction)
 
     def _tab_closed(self, client: viser.ClientHandle) -> None:
         with self._tabs_lock:
-            self.framings.pop(client.client_id, None)
             self.folds.pop(client.client_id, None)
+        self.framer.close(client.client_id)
         self.plots.remove_tab(client)
 
     def _on_pose_drag(self, phase: str, body_world: np.ndarray) -> None:

@@ -17,15 +17,15 @@ import numpy as np
 import viser
 
 from app.kinematics.channels import describe_motion, foot_motion
-from app.viewer.camera import PRESETS, Preset, View, bounding_sphere, fit_view, preset_view
+from app.viewer.camera import PRESETS, Preset, View, bounding_sphere
 from app.viewer.controller import LegController, Pose
-from app.viewer.framing import Framing, Refit, lens
+from app.viewer.framing import Framer
+from app.viewer.panels.presets import CameraButtons
 from app.viewer.panels.workspace import CloudView, WorkspacePanel
 from app.viewer.scene import HIGHLIGHTS, MM, Highlight, LegScene
 
 __all__ = ["MOTION_CHOICES", "OPENING", "TabView", "ViewPanel"]
 
-_BUTTONS: dict[str, Preset] = {"¾ view": "three-quarter", "front": "front", "side": "side", "top": "top"}
 NO_WORKSPACE = "the workspace is still being computed (Workspace folder)"
 OPENING: Preset = "three-quarter"
 """The view a new tab opens on."""
@@ -46,77 +46,25 @@ class ViewPanel:
         self._scene = scene
         self._pose = pose
         self._workspace: WorkspacePanel | None = None
-        self._lock = threading.Lock()
-        self._framings: dict[int, Framing] = {}
-        self.folded: set[int] = set()
-        """The tabs whose phone sheet is folded to a bar (`SheetFold`): framed in the space freed."""
+        self.framer = Framer(self.sphere)
+        """Every tab's framing of the leg."""
         gui = server.gui
         self.folder = gui.add_folder("View")
         with self.folder:
-            self.presets = gui.add_button_group("camera", tuple(_BUTTONS))
-            self.frame = gui.add_button("Frame the leg", hint="fit the leg in view, keeping the direction")
+            self.buttons = CameraButtons(gui, self.framer, subject="leg")
             self.frame_workspace = gui.add_button("Frame the workspace", disabled=True, hint=NO_WORKSPACE)
-
-        @self.presets.on_click
-        def _(event: viser.GuiEvent) -> None:
-            if event.client is not None:
-                name = _BUTTONS[self.presets.value]
-                tab = event.client.client_id
-                self._frame(event.client, lambda camera: self.preset(name, camera, folded=tab in self.folded))
-
-        @self.frame.on_click
-        def _(event: viser.GuiEvent) -> None:
-            if event.client is not None:
-                self._frame(event.client, self._keeping(event.client))
+        self.presets, self.frame = self.buttons.presets, self.buttons.frame
 
         @self.frame_workspace.on_click
         def _(event: viser.GuiEvent) -> None:
             ws = self._workspace.result if self._workspace is not None else None
             if event.client is not None and ws is not None:
-                centre, radius = bounding_sphere(ws.points_free * MM)
-                camera, tab = event.client.camera, event.client.client_id
-                direction = camera.position - camera.look_at
-
-                def refit(camera: viser.CameraHandle) -> View:
-                    return fit_view(
-                        direction, centre=centre, radius=radius, **lens(camera, folded=tab in self.folded)
-                    )
-
-                self._frame(event.client, refit)
+                sphere = bounding_sphere(ws.points_free * MM)
+                self.framer.refit(event.client, subject=lambda: sphere)
 
     def open(self, client: viser.ClientHandle) -> None:
         """A new tab: the opening view, framed for its own canvas and kept so."""
-        tab = client.client_id
-        self._frame(client, lambda camera: self.preset(OPENING, camera, folded=tab in self.folded))
-
-    def fold(self, client: viser.ClientHandle, folded: bool) -> None:
-        """The tab's phone sheet folded to a bar or open again: the leg framed, from where the tab
-        looks, in the canvas the sheet now leaves free."""
-        (self.folded.add if folded else self.folded.discard)(client.client_id)
-        self._frame(client, self._keeping(client))
-
-    def close(self, client_id: int) -> None:
-        """The tab has gone."""
-        with self._lock:
-            self._framings.pop(client_id, None)
-        self.folded.discard(client_id)
-
-    def framing(self, client: viser.ClientHandle) -> Framing:
-        """The tab's framing (made on first use)."""
-        with self._lock:
-            framing = self._framings.get(client.client_id)
-            if framing is None:
-                framing = self._framings[client.client_id] = Framing(client.camera)
-            return framing
-
-    def _frame(self, client: viser.ClientHandle, refit: Refit) -> None:
-        self.framing(client).frame(refit)
-
-    def _keeping(self, client: viser.ClientHandle) -> Refit:
-        """The leg fitted from the direction the tab looks now."""
-        camera, tab = client.camera, client.client_id
-        direction = camera.position - camera.look_at
-        return lambda camera: self.fit(direction, camera, folded=tab in self.folded)
+        self.framer.look_from(client, PRESETS[OPENING])
 
     def watch(self, workspace: WorkspacePanel) -> None:
         """Frame the workspace once it is computed (the Workspace folder comes after this one)."""
@@ -137,13 +85,7 @@ class ViewPanel:
         (`folded`: a phone's sheet folded to a bar)."""
         if name not in PRESETS:
             raise ValueError(f"unknown view {name!r}")
-        centre, radius = self.sphere()
-        return preset_view(name, centre=centre, radius=radius, **lens(camera, folded=folded))
-
-    def fit(self, direction: np.ndarray, camera: viser.CameraHandle, *, folded: bool = False) -> View:
-        """The leg framed from `direction` for this client's lens and panel."""
-        centre, radius = self.sphere()
-        return fit_view(direction, centre=centre, radius=radius, **lens(camera, folded=folded))
+        return self.framer.view(PRESETS[name], camera, folded=folded)
 
     def _workspace_ready(self) -> None:
         ready = self._workspace is not None and self._workspace.result is not None
