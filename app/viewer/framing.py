@@ -12,7 +12,6 @@ user's own ends that until the app frames the tab again (a preset, Frame the leg
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -21,15 +20,11 @@ import viser
 
 from app.viewer.camera import View, cover, fit_view
 
-__all__ = ["ECHO_S", "Framer", "Framing", "Refit", "Sphere", "lens", "set_camera"]
+__all__ = ["Framer", "Framing", "Refit", "Sphere", "initial_view", "lens", "set_camera"]
 
 Refit = Callable[[viser.CameraHandle], View]
 """The rule a tab was framed by: its camera's view for the canvas the camera reports now."""
 
-ECHO_S = 5.0
-"""How long after the app moves a camera the page may still report it elsewhere without having
-reported it there: reports sent before the move reached the page, and its animation to the view.
-Once the page has reported the view (or after this), a report away from it is the user's."""
 _AT = 1e-3
 """A camera within this fraction of its distance to the target of the app's view is at it."""
 
@@ -55,8 +50,21 @@ def lens(camera: viser.CameraHandle, *, folded: bool = False) -> dict[str, float
     }
 
 
+def initial_view(server: viser.ViserServer) -> View:
+    """The server's initial camera (what a new page starts from) as a `View`."""
+    camera = server.initial_camera
+    position = tuple(float(c) for c in camera.position)
+    look_at = tuple(float(c) for c in camera.look_at)
+    return View(position=position, look_at=look_at)  # type: ignore[arg-type]
+
+
 def _size(camera: viser.CameraHandle) -> tuple[int, int]:
     return int(camera.image_width), int(camera.image_height)
+
+
+def _same_shape(a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Two canvas sizes of one shape (within 1 %): the same layout at another pixel ratio."""
+    return b[1] > 0 and abs((a[0] / a[1]) / (b[0] / b[1]) - 1.0) < 0.01
 
 
 def _at(camera: viser.CameraHandle, view: View) -> bool:
@@ -73,15 +81,19 @@ class Framing:
 
     Args:
         camera: the tab's camera (`client.camera`).
+        home: the server's initial camera. The page puts its camera back there by itself (viser
+            does when the scene's up direction reaches it, which under load can come after the
+            app's framing, and on its own reset-view control); the camera is then framed again,
+            since no user's orbit ends exactly there.
     """
 
-    def __init__(self, camera: viser.CameraHandle) -> None:
+    def __init__(self, camera: viser.CameraHandle, *, home: View | None = None) -> None:
         self._camera = camera
+        self._home = home
         self._lock = threading.Lock()
         self._refit: Refit | None = None
         self._view: View | None = None
         self._size = (0, 0)
-        self._moved_at = 0.0
         self._arrived = False
         self.refits = 0
         """How many times a new canvas size framed the camera again (for the tests)."""
@@ -93,6 +105,12 @@ class Framing:
         with self._lock:
             return self._refit is not None
 
+    @property
+    def view(self) -> View | None:
+        """Where the app last put the camera (None before it framed the tab)."""
+        with self._lock:
+            return self._view
+
     def frame(self, refit: Refit) -> View:
         """Move the camera to `refit`'s view for its canvas now, and keep it so as the canvas changes."""
         with self._lock:
@@ -102,7 +120,7 @@ class Framing:
     def _move(self) -> View:
         assert self._refit is not None
         view = self._refit(self._camera)
-        self._view, self._size, self._moved_at = view, _size(self._camera), time.monotonic()
+        self._view, self._size = view, _size(self._camera)
         self._arrived = False
         set_camera(self._camera, view)
         return view
@@ -113,14 +131,27 @@ class Framing:
             if self._refit is None or self._view is None:
                 return
             if not _at(camera, self._view):
-                if self._arrived or time.monotonic() - self._moved_at > ECHO_S:
+                if self._home is not None and _at(camera, self._home):
+                    self.refits += 1
+                    self._move()
+                    return
+                # Before the page has reported arriving, a report elsewhere is one it sent
+                # before the move reached it (a busy page can take seconds), or its animation
+                # there; after, it is the user's. (Refits need the camera at the view anyway.)
+                if self._arrived:
                     self._refit = None  # the user's camera now
                 return
             self._arrived = True
             size = _size(camera)
-            if size != self._size and size[0] > 0 and size[1] > 0:
-                self.refits += 1
-                self._move()
+            if size == self._size or size[0] <= 0 or size[1] <= 0:
+                return
+            if _same_shape(size, self._size):
+                # The page changed its resolution, not its layout (viser lowers a slow page's
+                # pixel ratio by itself): the view still fits what the panel leaves free.
+                self._size = size
+                return
+            self.refits += 1
+            self._move()
 
 
 Sphere = Callable[[], tuple[np.ndarray, float]]
@@ -135,10 +166,12 @@ class Framer:
     Args:
         subject: the sphere round what is framed, read again at every refit (the leg's pose and
             the walking robot move).
+        home: the server's initial camera (`Framing`'s `home`).
     """
 
-    def __init__(self, subject: Sphere) -> None:
+    def __init__(self, subject: Sphere, *, home: View | None = None) -> None:
         self._subject = subject
+        self.home = home
         self._lock = threading.Lock()
         self._framings: dict[int, Framing] = {}
         self._folded: set[int] = set()
@@ -148,7 +181,7 @@ class Framer:
         with self._lock:
             framing = self._framings.get(client.client_id)
             if framing is None:
-                framing = self._framings[client.client_id] = Framing(client.camera)
+                framing = self._framings[client.client_id] = Framing(client.camera, home=self.home)
             return framing
 
     def folded(self, client_id: int) -> bool:

@@ -79,6 +79,13 @@ def wait_until(predicate: Callable[[], bool], timeout: float = 15.0) -> None:
         time.sleep(0.1)
 
 
+def shaped(camera, width: float, height: float) -> bool:
+    """The page reports a canvas of this window's shape. (Its size is in device pixels, and viser
+    lowers a slow page's pixel ratio by itself: only the shape is the window's.)"""
+    w, h = float(camera.image_width), float(camera.image_height)
+    return h > 0 and abs((w / h) / (width / height) - 1.0) < 0.01
+
+
 def close_notifications(page) -> None:
     """Close viser's notifications (the software-WebGL one covers the panel's corner), until none
     has come back for 0.3 s or 5 s have passed."""

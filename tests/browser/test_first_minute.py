@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from pages import close_notifications, leg_app, open_app, wait_until
+from pages import close_notifications, leg_app, open_app, shaped, wait_until
 
-from app.viewer.camera import PINNED_PX
+from app.viewer.camera import PINNED_PX, PRESETS
 
 pytestmark = pytest.mark.browser
 
@@ -355,9 +355,10 @@ def test_a_resized_window_keeps_the_leg_framed_until_the_user_moves_the_camera(b
         _settled(page, app)
         assert framing.kept
         page.set_viewport_size({"width": 820, "height": 800})
-        wait_until(lambda: client.camera.image_width == 820 and framing.refits >= 1)
-        framed = app.view.preset
-        wait_until(lambda: np.allclose(client.camera.position, framed(OPENING, client.camera).position))
+        wait_until(lambda: shaped(client.camera, 820, 800) and framing.refits >= 1)
+        wait_until(lambda: np.allclose(client.camera.position, framing.view.position, atol=0.05))
+        opening = np.asarray(PRESETS[OPENING]) / np.linalg.norm(PRESETS[OPENING])
+        assert np.allclose(framing.view.direction, opening)  # framed again by the opening's rule
         _settled(page, app)
         _in_view(page, app, right=820 - 385, bottom=800)
         # The user zooms out: the camera is theirs now, and a resize leaves it where they put it.
@@ -370,7 +371,7 @@ def test_a_resized_window_keeps_the_leg_framed_until_the_user_moves_the_camera(b
         theirs = client.camera.position.copy(), client.camera.look_at.copy()
         refits = framing.refits
         page.set_viewport_size({"width": 1280, "height": 800})
-        wait_until(lambda: client.camera.image_width == 1280)
+        wait_until(lambda: shaped(client.camera, 1280, 800))
         time.sleep(1.0)
         assert framing.refits == refits
         assert np.allclose(client.camera.position, theirs[0], atol=1e-3)
@@ -379,7 +380,7 @@ def test_a_resized_window_keeps_the_leg_framed_until_the_user_moves_the_camera(b
         page.get_by_role("button", name="¾ view").click()
         wait_until(lambda: framing.kept)
         page.set_viewport_size({"width": 390, "height": 844})
-        wait_until(lambda: client.camera.image_width == 390 and framing.refits > refits)
+        wait_until(lambda: shaped(client.camera, 390, 844) and framing.refits > refits)
         _settled(page, app)
         sheet = _sheet(page, app)
         _in_view(page, app, right=390, bottom=sheet["top"])

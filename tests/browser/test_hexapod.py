@@ -14,7 +14,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from pages import app_page, hexapod_app
+from pages import app_page, hexapod_app, shaped
 
 from app.viewer.camera import PINNED_PX
 
@@ -119,12 +119,10 @@ _PROJECT = """([hips, feet]) => {
 def test_opening_view_frames_the_robot_beside_the_panel(page, app):
     """Every hip and foot is on the canvas, in the part the 385-px panel leaves free."""
     client = next(iter(app.server.get_clients().values()))
-    # (The opening view for the canvas as the page reports it now: its first report, which the
-    # framing is made for, can come before the page's layout has settled.)
-    _wait_until(
-        lambda: np.allclose(client.camera.look_at, app.opening_view(client.camera).look_at, atol=0.5),
-        what="the framing",
-    )
+    # (Its first report, which the opening view is made for, can come before the page's layout
+    # has settled: the framing is made again for the report after.)
+    framing = app.framer.framing(client)
+    _wait_until(lambda: _at(client.camera, framing.view), what="the framing")
     time.sleep(1.0)  # drawn
     tick = app.controller.frame.tick
     hips = (app.robot.mount_position * 1e3).tolist()
@@ -298,6 +296,15 @@ def test_a_tab_opened_after_a_walk_frames_the_robot_where_it_is_drawn(browser, a
         assert np.all(np.abs(middle - free) < 0.15 * np.array([width - 385, height])), (middle, free)
 
 
+def _at(camera, view) -> bool:
+    """The page reports its camera at `view` (the app's framing)."""
+    return (
+        view is not None
+        and np.allclose(camera.position, view.position, atol=0.5)
+        and np.allclose(camera.look_at, view.look_at, atol=0.5)
+    )
+
+
 def _sheet(page, app) -> dict:
     """The box of a phone's bottom sheet (the viser Paper that holds E-STOP)."""
     return page.evaluate(
@@ -326,9 +333,8 @@ def test_a_window_turned_into_a_phone_frames_the_robot_and_its_panel_folds_with_
         camera = client.camera
         _wait_until(lambda: framing.kept, what="the opening framing")
         tab.set_viewport_size({"width": 390, "height": 844})
-        _wait_until(lambda: camera.image_width == 390 and framing.refits >= 1, what="the refit")
-        framed = app.opening_view
-        _wait_until(lambda: np.allclose(camera.look_at, framed(camera).look_at, atol=0.5), what="the framing")
+        _wait_until(lambda: shaped(camera, 390, 844) and framing.refits >= 1, what="the refit")
+        _wait_until(lambda: _at(camera, framing.view), what="the framing")
         time.sleep(1.0)  # drawn
         sheet = _sheet(tab, app)
         assert sheet["height"] > 300  # open: the sheet takes up to 60 % of the height
@@ -336,13 +342,12 @@ def test_a_window_turned_into_a_phone_frames_the_robot_and_its_panel_folds_with_
             assert 0 <= x <= 390 and PINNED_PX <= y <= sheet["top"], (x, y, sheet)
         button = tab.get_by_role("button", name="Fold panel").bounding_box()
         assert button is not None and button["y"] >= 0 and button["x"] + button["width"] <= 390
+        open_view = framing.view
         tab.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
         _wait_until(lambda: fold.folded, what="the fold")
         tab.get_by_role("button", name="Unfold panel").wait_for(timeout=20_000)
-        _wait_until(
-            lambda: np.allclose(camera.look_at, app.opening_view(camera, folded=True).look_at, atol=0.5),
-            what="the framing above the bar",
-        )
+        refolded = lambda: framing.view is not open_view and _at(camera, framing.view)  # noqa: E731
+        _wait_until(refolded, what="the framing above the bar")
         time.sleep(1.0)
         sheet = _sheet(tab, app)
         assert sheet["height"] < 80 and sheet["top"] > 844 - 80, sheet  # the title bar alone

@@ -31,7 +31,7 @@ from app.hardware.observer import BoardObserver
 from app.hexapod.robot import Robot
 from app.model import resolve_urdf
 from app.viewer.camera import View, bounding_sphere
-from app.viewer.framing import Framer
+from app.viewer.framing import Framer, initial_view
 from app.viewer.hexapod.controller import MARGIN_LOW_M, HexapodController, HexFrame
 from app.viewer.hexapod.hardware import HexHardwarePanel
 from app.viewer.hexapod.links import LinkChain
@@ -119,7 +119,7 @@ class HexapodApp:
         self.display = Pacer(
             self._draw, lock=self.controller.lock, period_s=DISPLAY_PERIOD_S, continuous=TICK_SOURCES
         )
-        self.framer = Framer(self.robot_sphere)
+        self.framer = Framer(self.robot_sphere, home=initial_view(server))
         """Every tab's framing of the robot, kept as its canvas changes shape."""
         with server.gui.add_folder("View", expand_by_default=False):
             self.camera = CameraButtons(

@@ -19,7 +19,7 @@ import viser
 from app.kinematics.channels import describe_motion, foot_motion
 from app.viewer.camera import PRESETS, Preset, View, bounding_sphere
 from app.viewer.controller import LegController, Pose
-from app.viewer.framing import Framer
+from app.viewer.framing import Framer, initial_view
 from app.viewer.panels.presets import CameraButtons
 from app.viewer.panels.workspace import CloudView, WorkspacePanel
 from app.viewer.scene import HIGHLIGHTS, MM, Highlight, LegScene
@@ -46,7 +46,7 @@ class ViewPanel:
         self._scene = scene
         self._pose = pose
         self._workspace: WorkspacePanel | None = None
-        self.framer = Framer(self.sphere)
+        self.framer = Framer(self.sphere, home=initial_view(server))
         """Every tab's framing of the leg."""
         gui = server.gui
         self.folder = gui.add_folder("View")
