@@ -96,7 +96,8 @@ class Framing:
         self._size = (0, 0)
         self._arrived = False
         self.refits = 0
-        """How many times a new canvas size framed the camera again (for the tests)."""
+        """How many times the camera was framed again by itself: a new canvas shape, or the
+        page's own return to the initial camera (for the tests)."""
         camera.on_update(self._reported)
 
     @property
